@@ -16,6 +16,8 @@ puts these defaults *in front of* the user's arguments, so any flag the user giv
 - ``plot-train``, ``all-plots``, ``plot-from-file``: rl-zoo's plots, unchanged.
 - ``visualize``: sb3-pip's own (not rl-zoo's): Fig. 2 of the paper for a saved PIP model, written to a PNG
   (:func:`sb3_pip.visualize.visualize_main`).
+- ``reproduce``: sb3-pip's own: the paper's Figs. 5-7 and a results table, every run an ``sb3-pip train``
+  subprocess (:func:`sb3_pip.reproduce.reproduce_main`).
 
 One PyTorch thread is the default: on a 2-core machine with other work running, a Table I planning step of PIP took
 4-7 ms (grid world) and 28-34 ms (pendulum) with one thread and about 220 ms and 420 ms with two (measured). Pass
@@ -145,6 +147,14 @@ def _visualize(args: list[str]) -> None:
     visualize_main(args)
 
 
+def _reproduce(args: list[str]) -> None:
+    from sb3_pip.reproduce import reproduce_main
+
+    status = reproduce_main(args)
+    if status:
+        raise SystemExit(status)
+
+
 def _plot(name: str) -> Callable[[list[str]], None]:
     def run(args: list[str]) -> None:
         import rl_zoo3.plots
@@ -164,14 +174,15 @@ COMMANDS: dict[str, tuple[Callable[[list[str]], None], str]] = {
     "all-plots": (_plot("all_plots"), "plot and tabulate evaluation results (rl_zoo3.plots.all_plots)"),
     "plot-from-file": (_plot("plot_from_file"), "plot results saved by all-plots -o (rl_zoo3.plots.plot_from_file)"),
     "visualize": (_visualize, "draw a saved PIP model's critic value, plans and trajectories to a PNG (Fig. 2 of the paper)"),
+    "reproduce": (_reproduce, "run the paper's experiments through rl-zoo: Figs. 5-7 and a results table"),
 }
 
 _EPILOG = """\
-Each command takes rl-zoo's flags ('sb3-pip COMMAND --help'), except visualize (sb3-pip's own: Fig. 2 of the
-paper for a saved PIP model). sb3-pip registers the algorithms pip and cacla (beside rl-zoo's own) and the
-environments ContinuousGridWorld-v0 and SparsePendulum-v0, and defaults to --gym-packages sparse_envs,
---num-threads 1, the bundled config of pip, cacla, td3 and sac (Table I of the paper),
--f logs for enjoy and record-video, and --log-dir logs --no-hub for benchmark. Example:
+Each command takes rl-zoo's flags ('sb3-pip COMMAND --help'), except visualize and reproduce (sb3-pip's own:
+Fig. 2 of the paper for a saved PIP model; the paper's Figs. 5-7 and a results table). sb3-pip registers the
+algorithms pip and cacla (beside rl-zoo's own) and the environments ContinuousGridWorld-v0 and SparsePendulum-v0,
+and defaults to --gym-packages sparse_envs, --num-threads 1, the bundled config of pip, cacla, td3 and sac (Table I
+of the paper), -f logs for enjoy and record-video, and --log-dir logs --no-hub for benchmark. Example:
 
   sb3-pip train --algo pip --env ContinuousGridWorld-v0 -n 3000 -tb runs --eval-freq 1500
   sb3-pip enjoy --algo pip --env ContinuousGridWorld-v0 --no-render -n 300
