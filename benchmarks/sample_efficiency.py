@@ -8,8 +8,10 @@ The evaluation episodes start from the same states at every evaluation point (se
 
 Algorithms (``--algos``):
 
-* ``pip-learned``  PIP with the settings of ``zoo_configs/pip.yml`` (Table I of Wulur et al., 2021), learned model.
+* ``pip-learned``  PIP with the settings sb3-pip ships, ``zoo_configs/pip.yml`` (chosen by this benchmark; see
+  docs/results.md): a learned dynamics model fitted on the first ``learning_starts`` random steps.
 * ``pip-perfect``  the same with the perfect (true) dynamics model and ``learning_starts=0`` (no world model to fit).
+* ``pip-paper``    PIP with the paper's settings, ``zoo_configs/pip.yml`` (Table I of Wulur et al., 2021), learned model.
 * ``sac``          Stable-Baselines3's SAC with its defaults (plain MLP 256-256) and gamma 0.95 (SPEC section 6).
 * ``td3``          Stable-Baselines3's TD3 with its defaults, gamma 0.95 and Gaussian exploration noise of standard
   deviation 0.5 in SB3's scaled action units [-1, 1] (SPEC section 6).
@@ -18,12 +20,14 @@ Algorithms (``--algos``):
   :func:`sb3_pip.zoo.register`, as ``sb3-pip train`` does). td3-zoo and cacla-zoo are the paper's Table I baselines;
   sac.yml is SB3's defaults with gamma 0.95, i.e. the same as ``sac``.
 
-``--pip-net-arch`` replaces the critic's hidden layers of both PIP variants (e.g. ``--pip-net-arch 256 256`` instead
-of the paper's 1024-512-256 on the pendulum); everything else stays as in pip.yml.
+``--pip-net-arch`` replaces the critic's hidden layers of the PIP variants (e.g. ``--pip-net-arch 64 64 32``) and
+``--pip-kwargs '{"gradient_steps": 1}'`` (JSON) overrides any other PIP argument of pip-learned and pip-perfect.
 
 Per (algorithm, environment) the summary gives the first episode count at which the evaluation success rate reaches
 ``--threshold`` (90%; mean, min and max over the seeds that reached it, and how many did), the final success rate and
-return, and the mean training return over the last 10% of episodes.
+return, the mean training return over the last 10% of episodes, and the first episode at which the mean training
+return over the last ``--return-window`` episodes (50) reaches ``--return-target`` (ContinuousGridWorld-v0: 12, the
+target of SPEC section 6; the optimum is about 13).
 
 Resumable: each run writes ``<algo>__<env>__seed<k>.json`` into ``--out`` when it finishes; a run whose file exists with
 the same settings is not rerun (``--force`` reruns it). ``summary.json`` (also printed on stdout) and the figure
@@ -32,10 +36,10 @@ min-max band) are written from the per-run files. Each process uses one torch th
 
     # quick look (minutes)
     python benchmarks/sample_efficiency.py --algos pip-perfect sac --envs ContinuousGridWorld-v0 --episodes 50 --seeds 1
-    # the full target of SPEC section 6 (long: hours on 2 cores)
-    python benchmarks/sample_efficiency.py --episodes 400 --seeds 3 --jobs 2
-    # PIP with a smaller critic on the pendulum
-    python benchmarks/sample_efficiency.py --algos pip-perfect pip-learned --envs SparsePendulum-v0 --pip-net-arch 256 256
+    # the targets of SPEC section 6 (about 1.5 h on 2 cores; the command behind docs/results.md)
+    python benchmarks/sample_efficiency.py --episodes 400 --seeds 3 --jobs 2 --eval-episodes 10
+    # an ablation: PIP with the paper's one critic update per episode
+    python benchmarks/sample_efficiency.py --algos pip-perfect --pip-kwargs '{"gradient_steps": 1}' --out /tmp/gs1
 """
 
 from __future__ import annotations
@@ -54,10 +58,14 @@ from typing import Any
 import numpy as np
 
 ENVS = ("SparsePendulum-v0", "ContinuousGridWorld-v0")
-ALGOS = ("pip-learned", "pip-perfect", "sac", "td3", "sac-zoo", "td3-zoo", "cacla-zoo")
+ALGOS = ("pip-learned", "pip-perfect", "pip-paper", "sac", "td3", "sac-zoo", "td3-zoo", "cacla-zoo")
+# the default selection: sac-zoo is the same as sac, and pip-paper (1024-512-256 critic) is slow on the pendulum
+DEFAULT_ALGOS = ("pip-learned", "pip-perfect", "sac", "td3", "td3-zoo", "cacla-zoo")
+# mean training return (over --return-window episodes) to reach, per environment (SPEC section 6)
+RETURN_TARGETS = {"ContinuousGridWorld-v0": 12.0}
 DEFAULT_OUT = "benchmarks/results/sample_efficiency"
 # settings a finished run's file must match to be reused
-RUN_KEYS = ("algo", "env", "seed", "episodes", "eval_every", "eval_episodes", "pip_net_arch", "device")
+RUN_KEYS = ("algo", "env", "seed", "episodes", "eval_every", "eval_episodes", "pip_net_arch", "pip_kwargs", "device")
 
 
 def zoo_hyperparams(algo: str, env_id: str, env: Any) -> dict[str, Any]:
@@ -104,15 +112,15 @@ def make_model(config: dict[str, Any], env: Any) -> Any:
         n_actions = env.action_space.shape[0]
         noise = NormalActionNoise(mean=np.zeros(n_actions), sigma=0.5 * np.ones(n_actions))
         return TD3("MlpPolicy", env, gamma=0.95, action_noise=noise, **common)
-    zoo_algo = {"pip-learned": "pip", "pip-perfect": "pip", "sac-zoo": "sac", "td3-zoo": "td3", "cacla-zoo": "cacla"}[algo]
+    zoo_algo = {"pip-learned": "pip", "pip-perfect": "pip", "pip-paper": "pip_paper"}.get(algo, algo.replace("-zoo", ""))
     hyperparams = zoo_hyperparams(zoo_algo, env_id, env)
-    if zoo_algo == "pip":
-        hyperparams["dynamics_model"] = "learned" if algo == "pip-learned" else "perfect"
-        if algo == "pip-perfect":
-            hyperparams["learning_starts"] = 0  # the world model's random exploration has nothing to fit
-        if config.get("pip_net_arch"):
-            hyperparams["policy_kwargs"] = {**hyperparams.get("policy_kwargs", {}), "net_arch": list(config["pip_net_arch"])}
-    cls = {"pip": PIP, "sac": SAC, "td3": TD3, "cacla": CACLA}[zoo_algo]
+    if algo == "pip-perfect":
+        hyperparams.update(dynamics_model="perfect", learning_starts=0)  # no world model to fit
+    if algo in ("pip-learned", "pip-perfect"):
+        hyperparams.update(config.get("pip_kwargs") or {})
+    if algo.startswith("pip") and config.get("pip_net_arch"):
+        hyperparams["policy_kwargs"] = {**hyperparams.get("policy_kwargs", {}), "net_arch": list(config["pip_net_arch"])}
+    cls = {"pip": PIP, "pip_paper": PIP, "sac": SAC, "td3": TD3, "cacla": CACLA}[zoo_algo]
     return cls("MlpPolicy", env, **hyperparams, **common)
 
 
@@ -260,7 +268,28 @@ def first_reaching(evals: list[dict[str, float]], threshold: float) -> int | Non
     return None
 
 
-def summarize(records: list[dict[str, Any]], algos: list[str], envs: list[str], threshold: float) -> list[dict[str, Any]]:
+def first_return_reaching(returns: list[float], target: float, window: int) -> int | None:
+    """The first episode count ``e >= window`` whose last ``window`` training returns average at least ``target``."""
+    if len(returns) < window:
+        return None
+    means = np.convolve(np.asarray(returns, dtype=np.float64), np.ones(window) / window, mode="valid")
+    hits = np.flatnonzero(means >= target - 1e-9)
+    return int(hits[0]) + window if hits.size else None
+
+
+def _spread(values: list[int | None]) -> dict[str, Any]:
+    reached = [v for v in values if v is not None]
+    return {
+        "seeds_reaching": len(reached),
+        "mean": float(np.mean(reached)) if reached else None,
+        "min": min(reached) if reached else None,
+        "max": max(reached) if reached else None,
+    }
+
+
+def summarize(
+    records: list[dict[str, Any]], algos: list[str], envs: list[str], threshold: float, window: int = 50
+) -> list[dict[str, Any]]:
     summary = []
     for env_id in envs:
         for algo in algos:
@@ -287,17 +316,52 @@ def summarize(records: list[dict[str, Any]], algos: list[str], envs: list[str], 
                     "wall_clock_s_mean": float(np.mean([r["wall_clock_s"] for r in rows])),
                 }
             )
+            if env_id in RETURN_TARGETS:
+                target = RETURN_TARGETS[env_id]
+                firsts = [first_return_reaching(r["train_returns"], target, window) for r in rows]
+                spread = _spread(firsts)
+                summary[-1].update(
+                    return_target=target,
+                    return_window=window,
+                    episodes_to_return_target=firsts,
+                    seeds_reaching_return_target=spread["seeds_reaching"],
+                    episodes_to_return_target_mean=spread["mean"],
+                    episodes_to_return_target_min=spread["min"],
+                    episodes_to_return_target_max=spread["max"],
+                )
     return summary
 
 
-def plot(records: list[dict[str, Any]], algos: list[str], envs: list[str], threshold: float, path: Path) -> None:
-    """Success rate vs. training episodes: one panel per environment, mean over seeds with a min-max band."""
+def plot(
+    records: list[dict[str, Any]], algos: list[str], envs: list[str], threshold: float, path: Path, window: int = 50
+) -> None:
+    """
+    Top row: evaluation success rate vs. training episodes; bottom row: training return averaged over the last
+    ``window`` episodes. One column per environment, mean over seeds with a min-max band.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(envs), figsize=(6 * len(envs), 4), squeeze=False)
+    fig, axes = plt.subplots(2, len(envs), figsize=(6 * len(envs), 8), squeeze=False)
+    for ax, env_id in zip(axes[1], envs, strict=True):
+        for algo in algos:
+            rows = [r for r in records if r["algo"] == algo and r["env"] == env_id and len(r["train_returns"]) >= window]
+            if not rows:
+                continue
+            n = min(len(r["train_returns"]) for r in rows)
+            kernel = np.ones(window) / window
+            y = np.array([np.convolve(np.asarray(r["train_returns"][:n]), kernel, mode="valid") for r in rows])
+            x = np.arange(window, n + 1)
+            (line,) = ax.plot(x, y.mean(axis=0), label=f"{algo} ({len(rows)} seeds)")
+            ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
+        if env_id in RETURN_TARGETS:
+            ax.axhline(RETURN_TARGETS[env_id], color="grey", linestyle="--", linewidth=0.8)
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel(f"training return (mean of the last {window} episodes)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
     for ax, env_id in zip(axes[0], envs, strict=True):
         for algo in algos:
             rows = [r for r in records if r["algo"] == algo and r["env"] == env_id and r["evals"]]
@@ -322,9 +386,25 @@ def plot(records: list[dict[str, Any]], algos: list[str], envs: list[str], thres
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS, help="algorithms (default: all)")
+    parser.add_argument(
+        "--algos", nargs="+", default=list(DEFAULT_ALGOS), choices=ALGOS, help=f"algorithms ({' '.join(DEFAULT_ALGOS)})"
+    )
     parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=ENVS, help="environments (default: both)")
     parser.add_argument("--episodes", type=int, default=400, help="training episodes per run (default 400)")
+    parser.add_argument(
+        "--episodes-per-env",
+        nargs="+",
+        default=[],
+        metavar="ENV=N",
+        help="training episodes of one environment, overriding --episodes, e.g. SparsePendulum-v0=250",
+    )
+    parser.add_argument(
+        "--exclude",
+        nargs="+",
+        default=[],
+        metavar="ALGO@ENV",
+        help="(algorithm, environment) pairs not to run, e.g. td3-zoo@SparsePendulum-v0",
+    )
     parser.add_argument("--seeds", type=int, default=3, help="number of seeds, 0 .. N-1 (default 3)")
     parser.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     parser.add_argument("--eval-every", type=int, default=10, help="evaluate every N training episodes (default 10)")
@@ -339,10 +419,36 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help="hidden layers of PIP's critic (both PIP variants), overriding pip.yml's (Table I: 1024 512 256 on the "
         "pendulum, 64 64 32 on the grid world)",
     )
+    parser.add_argument(
+        "--pip-kwargs",
+        type=json.loads,
+        default=None,
+        metavar="JSON",
+        help="a JSON object of PIP arguments overriding the shipped defaults of pip-learned and pip-perfect, "
+        """e.g. '{"gradient_steps": 1}'""",
+    )
+    parser.add_argument(
+        "--return-window", type=int, default=50, help="episodes averaged for the training-return target (default 50)"
+    )
     parser.add_argument("--device", default="cpu", help="torch device of the models (default cpu)")
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"folder of the per-run files, summary and figure ({DEFAULT_OUT})")
     parser.add_argument("--force", action="store_true", help="rerun runs that have a finished file")
     args = parser.parse_args(argv)
+    if args.pip_kwargs is not None and not isinstance(args.pip_kwargs, dict):
+        parser.error(f"--pip-kwargs must be a JSON object such as '{{\"gradient_steps\": 1}}', got {args.pip_kwargs!r}")
+    episodes = dict.fromkeys(ENVS, args.episodes)
+    for item in args.episodes_per_env:
+        env_id, _, count = item.partition("=")
+        if env_id not in ENVS or not count.isdigit() or int(count) < 1:
+            parser.error(f"--episodes-per-env takes ENV=N with ENV one of {', '.join(ENVS)} and N >= 1, got {item!r}")
+        episodes[env_id] = int(count)
+    for item in args.exclude:
+        algo, _, env_id = item.partition("@")
+        if algo not in ALGOS or env_id not in ENVS:
+            parser.error(f"--exclude takes ALGO@ENV with ALGO one of {', '.join(ALGOS)} and ENV one of {', '.join(ENVS)}")
+    for name in ("episodes", "seeds", "jobs", "eval_every", "eval_episodes", "return_window"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -351,16 +457,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             algo=algo,
             env=env_id,
             seed=seed,
-            episodes=args.episodes,
+            episodes=episodes[env_id],
             eval_every=args.eval_every,
             eval_episodes=args.eval_episodes,
             pip_net_arch=args.pip_net_arch if algo.startswith("pip") else None,
+            pip_kwargs=args.pip_kwargs if algo in ("pip-learned", "pip-perfect") else None,
             device=args.device,
             out=str(out),
         )
         for env_id in args.envs
         for algo in args.algos
         for seed in range(args.seeds)
+        if f"{algo}@{env_id}" not in args.exclude
     ]
     records, todo, skipped = [], [], []
     for config in configs:
@@ -382,11 +490,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     records.sort(key=lambda r: order[(r["algo"], r["env"], r["seed"])])
 
     figure = out / "sample_efficiency.png"
-    plot(records, args.algos, args.envs, args.threshold, figure)
+    plot(records, args.algos, args.envs, args.threshold, figure, args.return_window)
     result = {
         "argv": sys.argv[1:] if argv is None else list(argv),
         "settings": {k: v for k, v in vars(args).items() if k != "force"},
-        "summary": summarize(records, args.algos, args.envs, args.threshold),
+        "summary": summarize(records, args.algos, args.envs, args.threshold, args.return_window),
         "runs": [{k: v for k, v in r.items() if k != "train_returns"} for r in records],
         "ran": [run_file(args.out, c["algo"], c["env"], c["seed"]).name for c in todo],
         "reused": skipped,

@@ -92,11 +92,47 @@ def test_zoo_configurations_build(sample_efficiency):
     import sb3_pip  # noqa: F401
 
     env = gym.make("ContinuousGridWorld-v0")
-    for algo in ("td3-zoo", "cacla-zoo", "pip-learned"):
+    for algo in ("td3-zoo", "cacla-zoo", "pip-learned", "pip-paper"):
         config = dict(algo=algo, env="ContinuousGridWorld-v0", seed=0, device="cpu", pip_net_arch=None)
         model = sample_efficiency.make_model(config, env)
         assert model.gamma == 0.95
-        if algo != "pip-learned":
+        if not algo.startswith("pip"):
             assert model.action_noise is not None
     td3 = sample_efficiency.make_model(dict(algo="td3", env="ContinuousGridWorld-v0", seed=0, device="cpu"), env)
     assert float(td3.action_noise._sigma[0]) == 0.5
+
+
+def test_pip_variants_use_the_shipped_and_the_paper_configuration(sample_efficiency):
+    import gymnasium as gym
+
+    import sb3_pip  # noqa: F401
+
+    env = gym.make("ContinuousGridWorld-v0")
+    config = dict(env="ContinuousGridWorld-v0", seed=0, device="cpu", pip_net_arch=None)
+    shipped = sample_efficiency.make_model({**config, "algo": "pip-learned"}, env)
+    assert shipped.reward_model and shipped.gradient_steps == -1 and shipped.learning_starts == 300
+    assert shipped.policy.planner.plan_length == 5 and shipped.dynamics_model == "learned"
+    perfect = sample_efficiency.make_model({**config, "algo": "pip-perfect", "pip_kwargs": {"gradient_steps": 3}}, env)
+    assert perfect.dynamics_model == "perfect" and perfect.learning_starts == 0 and perfect.gradient_steps == 3
+    paper = sample_efficiency.make_model({**config, "algo": "pip-paper"}, env)
+    assert not paper.reward_model and paper.gradient_steps == 1 and paper.policy.planner.plan_length == 10
+
+
+def test_first_return_reaching(sample_efficiency):
+    first = sample_efficiency.first_return_reaching
+    returns = [0, 0, 12, 12, 12, 13]
+    assert first(returns, 12.0, 1) == 3  # episode 3 alone reaches 12
+    assert first(returns, 12.0, 2) == 4  # episodes 3-4 average 12
+    assert first(returns, 12.0, 3) == 5
+    assert first(returns, 12.5, 2) == 6  # (12 + 13) / 2
+    assert first(returns, 13.5, 2) is None
+    assert first(returns, 0.0, 7) is None  # fewer episodes than the window
+
+
+def test_bad_pip_kwargs_are_refused(sample_efficiency, capsys):
+    with pytest.raises(SystemExit):
+        sample_efficiency.main(["--pip-kwargs", "[1, 2]"])
+    assert "--pip-kwargs must be a JSON object" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        sample_efficiency.main(["--eval-every", "0"])
+    assert "--eval-every must be >= 1" in capsys.readouterr().err

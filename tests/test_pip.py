@@ -88,7 +88,8 @@ def test_default_construction_forms():
     by_class = PIP(PIPPolicy, GRID)
     for model in (by_id, by_policy, by_class):
         assert isinstance(model.policy, PIPPolicy)
-        assert model.policy.net_arch == [1024, 512, 256]
+        assert model.policy.net_arch == [256, 256]
+        assert model.gradient_steps == -1  # one critic update per environment step (measured; Table I: 1)
         assert model.policy.critic.features_extractor.features_dim == 100
         assert isinstance(model.policy.dynamics, LearnedDynamics)
 

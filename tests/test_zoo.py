@@ -26,7 +26,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from sb3_pip import CACLA, PIP
 from sb3_pip.cli import main
-from sb3_pip.zoo import BUNDLED_ALGOS, config_path, register
+from sb3_pip.zoo import BUNDLED_ALGOS, BUNDLED_CONFIGS, config_path, register
 from sb3_pip.zoo.exp_manager import checkpoint_files, deep_merge
 from sb3_pip.zoo.samplers import convert_cacla_params, convert_pip_params, sample_cacla_params, sample_pip_params
 
@@ -40,7 +40,7 @@ TINY_PLANNER = "planner_kwargs=dict(n_particles=8, n_iterations=1, plan_length=3
 
 TINY_PIP_GRID = f"policy_kwargs:dict(net_arch=[16], features_extractor_kwargs=dict(n_centers=(5, 5)), {TINY_PLANNER})"
 
-# Grid world: the bundled Table I configurations (only PIP's 1000 random steps shortened); pendulum: tiny networks.
+# Grid world: the bundled configurations (only the random steps before planning shortened); pendulum: tiny networks.
 # PIP on the pendulum runs two envs in SubprocVecEnv workers.
 TRAINING_RUNS: dict[str, list[str]] = {
     f"pip-{PENDULUM}": [
@@ -235,13 +235,14 @@ def _config(algo: str, env_id: str) -> dict:
 
 def test_bundled_configs_are_shipped_and_numeric():
     assert set(BUNDLED_ALGOS) == {"pip", "cacla", "td3", "sac"}
-    for algo in BUNDLED_ALGOS:
+    assert set(BUNDLED_CONFIGS) == {*BUNDLED_ALGOS, "pip_paper"}
+    for algo in BUNDLED_CONFIGS:
         assert config_path(algo) == REPO / "zoo_configs" / f"{algo}.yml"  # editable install: the repository's files
         config = yaml.safe_load(config_path(algo).read_text())
         assert set(config) == {GRID, PENDULUM}
         for hyperparams in config.values():
             for key, value in hyperparams.items():
-                if key not in ("policy", "policy_kwargs", "noise_type", "dynamics_model", "train_freq"):
+                if key not in ("policy", "policy_kwargs", "noise_type", "dynamics_model", "train_freq", "reward_model"):
                     assert isinstance(value, (int, float)) and not isinstance(value, bool), (algo, key, value)
 
 
@@ -250,7 +251,7 @@ def test_bundled_configs_follow_table_i(env_id):
     from sb3_pip import RBFFeaturesExtractor
 
     table = TABLE_I[env_id]
-    for algo in ("pip", "cacla", "td3"):
+    for algo in ("pip_paper", "cacla", "td3"):
         hp = _config(algo, env_id)
         assert hp["n_timesteps"] == table["n_timesteps"]
         assert hp["buffer_size"] == table["buffer_size"] and hp["batch_size"] == 256
@@ -260,14 +261,35 @@ def test_bundled_configs_follow_table_i(env_id):
         assert kwargs["features_extractor_kwargs"] == {"n_centers": table["n_centers"]}
         net_arch = kwargs["net_arch"]
         assert net_arch == (dict(pi=table["net_arch"], qf=table["net_arch"]) if algo == "td3" else table["net_arch"])
-        if algo != "pip":  # noise_std is in SB3's scaled action units
+        if algo != "pip_paper":  # noise_std is in SB3's scaled action units
             assert hp["noise_type"] == "normal"
             assert math.isclose(hp["noise_std"] * table["half_range"], table["noise"])
-    assert _config("pip", env_id)["policy_kwargs"]["planner_kwargs"] == table["pso"]
+    paper = _config("pip_paper", env_id)
+    assert paper["policy_kwargs"]["planner_kwargs"] == table["pso"]
+    assert paper["gradient_steps"] == 1 and paper["tau"] == 1.0 and paper["dynamics_model"] == "learned"
     td3 = _config("td3", env_id)
     assert td3["tau"] == table["tau"] and td3["target_policy_noise"] == 0.0
     sac = _config("sac", env_id)
     assert sac == {"n_timesteps": table["n_timesteps"], "policy": "MlpPolicy", "gamma": 0.95}
+
+
+def test_measured_pip_configuration():
+    """pip.yml (what --algo pip trains) holds the settings of docs/results.md; Table I is in pip_paper.yml."""
+    from sb3_pip import RBFFeaturesExtractor
+
+    grid, pendulum = _config("pip", GRID), _config("pip", PENDULUM)
+    for hp in (grid, pendulum):
+        assert hp["gradient_steps"] == -1 and hp["train_freq"] == [1, "episode"] and hp["gamma"] == 0.95
+        assert hp["policy_kwargs"]["features_extractor_class"] is RBFFeaturesExtractor
+        assert hp["dynamics_model"] == "learned" and hp["tau"] == 1.0
+    assert grid["reward_model"] is True and grid["learning_starts"] == 300
+    assert grid["policy_kwargs"]["net_arch"] == [64, 64, 32]
+    assert grid["policy_kwargs"]["planner_kwargs"] == dict(
+        n_particles=50, n_iterations=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20, plan_length=5
+    )
+    assert "reward_model" not in pendulum and pendulum["learning_starts"] == 1000
+    assert pendulum["policy_kwargs"]["net_arch"] == [256, 256]
+    assert pendulum["policy_kwargs"]["planner_kwargs"] == TABLE_I[PENDULUM]["pso"]
 
 
 def test_pip_sampler_and_converter():
@@ -466,7 +488,7 @@ def test_non_editable_install_ships_the_configs(tmp_path):
         cwd=tmp_path,
     )
     configs = target / "sb3_pip" / "zoo" / "configs"
-    assert {p.name for p in configs.glob("*.yml")} == {f"{algo}.yml" for algo in BUNDLED_ALGOS}
+    assert {p.name for p in configs.glob("*.yml")} == {f"{algo}.yml" for algo in BUNDLED_CONFIGS}
     assert (target / "bin" / "sb3-pip").is_file()
     code = "from sb3_pip.zoo import config_path; print(config_path('pip'))"
     env = {**ENV, "PYTHONPATH": str(target)}

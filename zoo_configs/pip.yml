@@ -1,42 +1,48 @@
-# PIP (Planning-Integrated Policy) on the sparse-reward environments of Wulur et al. (IJCNN 2021), Table I.
+# PIP (Planning-Integrated Policy) on the sparse-reward environments, with sb3-pip's measured settings: those that
+# reached the targets of benchmarks/sample_efficiency.py (docs/results.md). The paper's Table I is `pip_paper.yml`.
 # Used by `sb3-pip train --algo pip` unless -conf/--conf-file is given; override single values with
 # `--hyperparams key:value` (rl-zoo replaces a whole `policy_kwargs`, so repeat all of it when changing it).
 # `policy_kwargs` is evaluated by rl-zoo as Python; `sb3-pip` puts RBFFeaturesExtractor, PIP, CACLA, PSOPlanner,
 # CEMPlanner and LinearSchedule (for planner schedules) into the names it can see.
-# Values Table I does not give are PIP's defaults and say so.
+# What differs from Table I says so; everything else is the paper's value.
 
 ContinuousGridWorld-v0:
-  n_timesteps: 300000  # Table I: 2e4 episodes x 15 max steps
+  n_timesteps: 6000  # 400 episodes x 15 steps (Table I: 2e4 episodes)
   policy: MlpPolicy
-  # Table I: critic 64-64-32, relu, over 10x10 radial basis units; PSO 50 particles, 3 iterations, c1 = c2 = 0.5,
-  # w = 0.3, neighbourhood 20, plan length 10
+  # Table I: critic 64-64-32 over 10x10 RBF units. Planner: PIP's default PSO (c1 = c2 = 1.4, w = 0.7, plan length 5)
+  # with 5 iterations, where Table I has c1 = c2 = 0.5, w = 0.3, 3 iterations and plan length 10. Planning with the
+  # true model and the true optimal value function, Table I's planner scores 10.0 of a possible ~13, PIP's default
+  # PSO 12.2 with 3 iterations and 12.9 with 10 (40 episodes each).
   policy_kwargs: "dict(net_arch=[64, 64, 32], activation_fn=nn.ReLU, features_extractor_class=RBFFeaturesExtractor,
     features_extractor_kwargs=dict(n_centers=(10, 10)), planner_class='pso', planner_kwargs=dict(n_particles=50,
-    n_iterations=3, c1=0.5, c2=0.5, w=0.3, n_neighbors=20, plan_length=10))"
-  learning_rate: 0.001  # Table I: critic learning rate 1e-3
-  buffer_size: 150000  # Table I: replay buffer size 1.5e5
-  batch_size: 256  # Table I: training batch size 256
-  gamma: 0.95  # Table I: discount factor 0.95
-  train_freq: [1, "episode"]  # paper, Algorithm 1: the critic is updated at the end of each episode
-  gradient_steps: 1  # paper, Algorithm 1: one batch update per episode
-  tau: 1.0  # not in Table I: the critic bootstraps from itself (no target network), as in the paper's code
-  dynamics_model: learned  # paper: a world model pretrained without reward from random exploration, then frozen
-  learning_starts: 1000  # not in Table I (PIP's default): random-exploration steps the world model is fitted on
+    n_iterations=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20, plan_length=5))"
+  learning_rate: 0.001
+  buffer_size: 150000
+  batch_size: 256
+  gamma: 0.95
+  train_freq: [1, "episode"]
+  gradient_steps: -1  # one critic update per environment step, made at the episode's end (Table I: one per episode)
+  tau: 1.0
+  # a learned reward model r_hat(s, a, s'): plans are scored sum gamma^n r_hat + gamma^N V (Table I: sum of V). The
+  # goal's sharp edge is what the smooth RBF critic misses; the reward model sees it.
+  reward_model: true
+  dynamics_model: learned
+  learning_starts: 300  # random steps (20 episodes) the world model is fitted on
 
 SparsePendulum-v0:
-  n_timesteps: 2000000  # Table I: 2e4 episodes x 100 max steps
+  n_timesteps: 20000  # 200 episodes x 100 steps (Table I: 2e4 episodes)
   policy: MlpPolicy
-  # Table I: critic 1024-512-256, relu, over 5x5x17 radial basis units; PSO 50 particles, 3 iterations, c1 = c2 = 1.4,
-  # w = 0.7, neighbourhood 20, plan length 5
-  policy_kwargs: "dict(net_arch=[1024, 512, 256], activation_fn=nn.ReLU, features_extractor_class=RBFFeaturesExtractor,
+  # critic 256-256 (Table I: 1024-512-256, about 6x the planning cost, not better in our measurements)
+  # over Table I's 5x5x17 RBF units and Table I's PSO
+  policy_kwargs: "dict(net_arch=[256, 256], activation_fn=nn.ReLU, features_extractor_class=RBFFeaturesExtractor,
     features_extractor_kwargs=dict(n_centers=(5, 5, 17)), planner_class='pso', planner_kwargs=dict(n_particles=50,
     n_iterations=3, c1=1.4, c2=1.4, w=0.7, n_neighbors=20, plan_length=5))"
-  learning_rate: 0.001  # Table I: critic learning rate 1e-3
-  buffer_size: 1000000  # Table I: replay buffer size 1e6
-  batch_size: 256  # Table I: training batch size 256
-  gamma: 0.95  # Table I: discount factor 0.95
-  train_freq: [1, "episode"]  # paper, Algorithm 1: the critic is updated at the end of each episode
-  gradient_steps: 1  # paper, Algorithm 1: one batch update per episode
-  tau: 1.0  # not in Table I: the critic bootstraps from itself (no target network), as in the paper's code
-  dynamics_model: learned  # paper: a world model pretrained without reward from random exploration, then frozen
-  learning_starts: 1000  # not in Table I (PIP's default): random-exploration steps the world model is fitted on
+  learning_rate: 0.001
+  buffer_size: 1000000
+  batch_size: 256
+  gamma: 0.95
+  train_freq: [1, "episode"]
+  gradient_steps: -1  # one critic update per environment step, made at the episode's end (Table I: one per episode)
+  tau: 1.0
+  dynamics_model: learned
+  learning_starts: 1000  # random steps (10 episodes) the world model is fitted on

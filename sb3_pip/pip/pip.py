@@ -47,11 +47,15 @@ class PIP(OffPolicyAlgorithm):
     Paper: "Planning-integrated Policy for Efficient Reinforcement Learning in Sparse-reward Environments",
     C. Wulur, C. Weber, S. Wermter, IJCNN 2021. Original code: https://github.com/ctoto93/pip
 
-    The defaults are the paper's pendulum settings (Table I): critic 1024-512-256 (relu) over RBF features, Adam
-    1e-3, batch 256, gamma 0.95, replay 1e6, one critic update at the end of each episode, PSO with 50 particles,
-    3 iterations, c1 = c2 = 1.4, w = 0.7, 20 neighbours, plan length 5; the dynamics model is pretrained on the
-    ``learning_starts`` random-exploration steps and then frozen. Planner settings go through
-    ``policy_kwargs=dict(planner_kwargs=dict(...))``, the critic's through ``policy_kwargs=dict(net_arch=...)``.
+    The defaults are the settings measured best on SparsePendulum-v0 by ``benchmarks/sample_efficiency.py``
+    (docs/results.md): the paper's pendulum settings (Table I: RBF features, Adam 1e-3, batch 256, gamma 0.95,
+    replay 1e6, PSO with 50 particles, 3 iterations, c1 = c2 = 1.4, w = 0.7, 20 neighbours, plan length 5) except a
+    256-256 critic (Table I: 1024-512-256) and one critic update per environment step, made at the end of each
+    episode (``gradient_steps=-1``; Table I: one update per episode). The dynamics model is pretrained on the
+    ``learning_starts`` random-exploration steps and then frozen. The paper's exact settings are the bundled rl-zoo
+    configuration ``pip_paper.yml`` (``gradient_steps=1``, ``policy_kwargs=dict(net_arch=[1024, 512, 256])``).
+    Planner settings go through ``policy_kwargs=dict(planner_kwargs=dict(...))``, the critic's through
+    ``policy_kwargs=dict(net_arch=...)``.
 
     :param policy: the policy (``"MlpPolicy"`` or :class:`PIPPolicy`); an environment id given here with no ``env``
         is taken as the environment (``PIP("SparsePendulum-v0")``)
@@ -128,7 +132,7 @@ class PIP(OffPolicyAlgorithm):
         tau: float = 1.0,
         gamma: float = 0.95,
         train_freq: int | tuple[int, str] = (1, "episode"),
-        gradient_steps: int = 1,
+        gradient_steps: int = -1,
         target_update_interval: int = 1,
         dynamics_model: str | nn.Module = "learned",
         dynamics_kwargs: dict[str, Any] | None = None,

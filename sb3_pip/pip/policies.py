@@ -43,7 +43,8 @@ class PIPPolicy(BasePolicy):
     :param observation_space: 1-D ``Box`` observation space
     :param action_space: 1-D ``Box`` action space
     :param lr_schedule: critic learning-rate schedule
-    :param net_arch: critic hidden layers (Table I: 1024-512-256 for the pendulum, 64-64-32 for the grid world)
+    :param net_arch: critic hidden layers (default 256-256; Table I: 1024-512-256 for the pendulum, 64-64-32 for the
+        grid world)
     :param activation_fn: critic activation (relu in the paper)
     :param features_extractor_class: features of the critic (RBF grid by default)
     :param features_extractor_kwargs: their keyword arguments (e.g. ``n_centers=(5, 5, 17)``)
@@ -128,7 +129,7 @@ class PIPPolicy(BasePolicy):
             normalize_images=normalize_images,
             squash_output=False,
         )
-        self.net_arch = [1024, 512, 256] if net_arch is None else list(net_arch)
+        self.net_arch = [256, 256] if net_arch is None else list(net_arch)
         self.activation_fn = activation_fn
         self.planner_class = get_planner_class(planner_class)
         self.planner_kwargs = dict(planner_kwargs or {})

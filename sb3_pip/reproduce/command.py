@@ -140,7 +140,8 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="ALGO=FILE",
-        help="an rl-zoo configuration file for pip, cacla, td3 or sac instead of the bundled one (repeatable)",
+        help="an rl-zoo configuration file for pip, cacla, td3 or sac instead of the bundled one (repeatable; "
+        "the default for pip is the bundled pip_paper.yml, Table I of the paper)",
     )
     parser.add_argument(
         "--bootstrap-reps",
@@ -194,7 +195,10 @@ def reproduce_main(argv: Sequence[str] | None = None) -> int:
                 f"--eval-every {eval_every[env_id]} is more than the {episodes[env_id]} episodes of {env_id}: "
                 "no evaluation would run; pass a smaller --eval-every"
             )
-    conf_files = dict(args.conf)
+    from sb3_pip.zoo import config_path
+
+    # the paper's settings: PIP's Table I file (the bundled pip.yml holds sb3-pip's measured settings instead)
+    conf_files = {"pip": str(config_path("pip_paper")), **dict(args.conf)}
     algos = {variant.algo for variant in VARIANTS.values()}
     for algo, path in conf_files.items():
         if algo not in algos:

@@ -8,7 +8,7 @@ of Wulur et al., 2021). The command line tool ``sb3-pip`` (:mod:`sb3_pip.cli`) c
 rl-zoo.
 """
 
-from sb3_pip.zoo.config_paths import BUNDLED_ALGOS, config_path
+from sb3_pip.zoo.config_paths import BUNDLED_ALGOS, BUNDLED_CONFIGS, config_path
 from sb3_pip.zoo.registration import ZOO_NAMES, register
 
-__all__ = ["BUNDLED_ALGOS", "ZOO_NAMES", "config_path", "register"]
+__all__ = ["BUNDLED_ALGOS", "BUNDLED_CONFIGS", "ZOO_NAMES", "config_path", "register"]
