@@ -31,8 +31,9 @@ target of SPEC section 6; the optimum is about 13).
 
 Resumable: each run writes ``<algo>__<env>__seed<k>.json`` into ``--out`` when it finishes; a run whose file exists with
 the same settings is not rerun (``--force`` reruns it). ``summary.json`` (also printed on stdout) and the figure
-``sample_efficiency.png`` (success rate vs. training episodes, one panel per environment, mean over seeds with a
-min-max band) are written from the per-run files. Each process uses one torch thread.
+``sample_efficiency.png`` (evaluation success rate and the moving average of the training return vs. training
+episodes, one column per environment, mean over seeds with a min-max band) and ``summary.md`` (the summary as a
+Markdown table) are written from the per-run files. Each process uses one torch thread.
 
     # quick look (minutes)
     python benchmarks/sample_efficiency.py --algos pip-perfect sac --envs ContinuousGridWorld-v0 --episodes 50 --seeds 1
@@ -384,6 +385,35 @@ def plot(
     plt.close(fig)
 
 
+def _fmt(value: Any, digits: int = 1) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def markdown_table(summary: list[dict[str, Any]]) -> str:
+    """The summary as a Markdown table (one row per algorithm and environment)."""
+    lines = [
+        "| env | algorithm | seeds | episodes to 90% eval success: per seed (mean) | final eval success | final eval return "
+        "| train return, last 10% | episodes to train return target: per seed (mean) | wall clock per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in summary:
+        firsts = ", ".join(_fmt(f) for f in row["episodes_to_threshold"])
+        target = "-"
+        if "return_target" in row:
+            per_seed = ", ".join(_fmt(f) for f in row["episodes_to_return_target"])
+            target = f"{per_seed} ({_fmt(row['episodes_to_return_target_mean'], 0)}) for {row['return_target']:g}"
+        lines.append(
+            f"| {row['env']} | {row['algo']} | {row['seeds']} | {firsts} ({_fmt(row['episodes_to_threshold_mean'], 0)}) "
+            f"| {_fmt(row['final_success_rate_mean'], 2)} | {_fmt(row['final_return_mean'])} "
+            f"| {_fmt(row['train_return_last10pct_mean'])} | {target} | {_fmt(row['wall_clock_s_mean'], 0)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
@@ -501,6 +531,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "figure": str(figure),
     }
     write_json(out / "summary.json", result)
+    (out / "summary.md").write_text(markdown_table(result["summary"]), encoding="utf-8")
     print(json.dumps(result, indent=1))
     return result
 

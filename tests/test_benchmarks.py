@@ -51,6 +51,8 @@ def test_sample_efficiency_runs_and_resumes(sample_efficiency, tmp_path, capsys)
     for name in files:
         assert (tmp_path / name).is_file()
     assert (tmp_path / "sample_efficiency.png").stat().st_size > 0
+    table = (tmp_path / "summary.md").read_text(encoding="utf-8").splitlines()
+    assert len(table) == 4 and "| ContinuousGridWorld-v0 | pip-perfect | 1 |" in table[2]
 
     assert [(s["algo"], s["env"], s["seeds"]) for s in result["summary"]] == [
         ("pip-perfect", "ContinuousGridWorld-v0", 1),
