@@ -138,3 +138,18 @@ def test_bad_pip_kwargs_are_refused(sample_efficiency, capsys):
     with pytest.raises(SystemExit):
         sample_efficiency.main(["--eval-every", "0"])
     assert "--eval-every must be >= 1" in capsys.readouterr().err
+
+
+def test_planner_quality_is_bounded_by_the_optimum(capsys):
+    spec = importlib.util.spec_from_file_location("planner_quality", SCRIPT.with_name("planner_quality.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    records = module.main(["--configs", "default-10-iterations", "paper", "--objective", "value", "reward", "--episodes", "3"])
+    printed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert printed == records and records[0]["config"] == "optimum"
+    best = records[0]["mean_return"]
+    assert 11.0 <= best <= 15.0
+    for record in records[1:]:
+        assert 0.0 <= record["mean_return"] <= best + 1e-9  # no planner beats the optimum of the same starts
+    # with the true value function, a 10-iteration PSO comes within one step of the optimum on these starts
+    assert records[1]["mean_return"] >= best - 1.0

@@ -12,7 +12,7 @@ ContinuousGridWorld-v0:
   # Table I: critic 64-64-32 over 10x10 RBF units. Planner: PIP's default PSO (c1 = c2 = 1.4, w = 0.7, plan length 5)
   # with 5 iterations, where Table I has c1 = c2 = 0.5, w = 0.3, 3 iterations and plan length 10. Planning with the
   # true model and the true optimal value function, Table I's planner scores 10.0 of a possible ~13, PIP's default
-  # PSO 12.2 with 3 iterations and 12.9 with 10 (40 episodes each).
+  # PSO 12.2 with 3 iterations, 12.6 with 5 and 12.9 with 10 (benchmarks/planner_quality.py, 40 episodes).
   policy_kwargs: "dict(net_arch=[64, 64, 32], activation_fn=nn.ReLU, features_extractor_class=RBFFeaturesExtractor,
     features_extractor_kwargs=dict(n_centers=(10, 10)), planner_class='pso', planner_kwargs=dict(n_particles=50,
     n_iterations=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20, plan_length=5))"

@@ -1,0 +1,123 @@
+"""Planner quality on ContinuousGridWorld-v0 with a perfect critic: how much return a planner alone can reach.
+
+Each planner configuration plans through the environment's true model and scores plans with the true optimal value
+function ``V*(s) = 20 * 0.95 ** steps(s)`` (``steps(s)``: displacements of at most 0.1 per axis needed to reach the
+goal square, 0 inside; 20 = 1 / (1 - gamma) is the value of staying in the goal), summed over the plan as PIP does,
+or (``--objective reward``) with the true sparse reward alone. With a perfect critic the return left below the
+optimum (about 13) is the planner's own shortfall: it bounds what PIP can learn with that planner.
+
+    python benchmarks/planner_quality.py --episodes 40
+
+Prints one JSON record per (configuration, objective): the mean return over ``--episodes`` seeded episodes, after a
+record of the optimum from the same starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+CONFIGS = {
+    # Table I's grid-world planner
+    "paper": dict(n_particles=50, n_iterations=3, plan_length=10, c1=0.5, c2=0.5, w=0.3, n_neighbors=20),
+    # PIP's default PSO (Table I's pendulum planner)
+    "default": dict(n_particles=50, n_iterations=3, plan_length=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20),
+    # zoo_configs/pip.yml's grid-world planner
+    "measured": dict(n_particles=50, n_iterations=5, plan_length=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20),
+    "default-10-iterations": dict(n_particles=50, n_iterations=10, plan_length=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20),
+}
+GAMMA = 0.95
+
+
+def optimal_value(states):
+    """V*(s) of the grid world with gamma 0.95: 20 in the goal square, times 0.95 per step needed to reach it."""
+    import torch as th
+
+    distance = th.clamp(th.maximum(0.45 - states, states - 0.55), min=0.0).amax(dim=-1)
+    steps = th.ceil(distance / 0.1 - 1e-6)
+    return GAMMA**steps / (1.0 - GAMMA)
+
+
+def optimum(episodes: int) -> float:
+    """
+    The best possible mean return from the same seeded starts: 15 rewarded steps from inside the goal, ``16 - k``
+    from a start ``k`` moves away (the reward comes with the move that enters the goal).
+    """
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_pip  # noqa: F401
+
+    env = gym.make("ContinuousGridWorld-v0")
+    starts = th.as_tensor(np.stack([env.reset(seed=episode)[0] for episode in range(episodes)]))
+    distance = th.clamp(th.maximum(0.45 - starts, starts - 0.55), min=0.0).amax(dim=-1)
+    steps = th.clamp(th.ceil(distance / 0.1 - 1e-6), min=0.0)
+    return float((15.0 - th.clamp(steps - 1.0, min=0.0)).mean())
+
+
+def mean_return(planner_kwargs: dict, objective: str, episodes: int) -> float:
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_pip  # noqa: F401  (registers the environments)
+    from sb3_pip.common.planners import PSOPlanner
+
+    env = gym.make("ContinuousGridWorld-v0")
+    transition = env.unwrapped.transition
+    planner = PSOPlanner(env.action_space.low, env.action_space.high, **planner_kwargs)
+    generator = th.Generator().manual_seed(0)
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=episode)
+        planner.reset()
+        total, done = 0.0, False
+        while not done:
+            start = th.as_tensor(obs).view(1, 1, 2)
+
+            def score(plans, start=start):
+                batch, particles, length, _ = plans.shape
+                state = start.expand(batch, particles, 2)
+                values = []
+                for step in range(length):
+                    state = transition(state.reshape(-1, 2), plans[:, :, step].reshape(-1, 2)).view(batch, particles, 2)
+                    if objective == "value":
+                        values.append(optimal_value(state))
+                    else:
+                        values.append(((state >= 0.45) & (state <= 0.55)).all(dim=-1).float())
+                return th.stack(values, dim=-1)
+
+            action = planner.plan(score, 1, generator=generator).actions[0].numpy()
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS), help="planners to test")
+    parser.add_argument("--objective", nargs="+", default=["value"], choices=["value", "reward"], help="plan scores")
+    parser.add_argument("--episodes", type=int, default=40, help="episodes per configuration (default 40)")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    import torch as th
+
+    th.set_num_threads(1)
+    records = [dict(config="optimum", episodes=args.episodes, mean_return=round(optimum(args.episodes), 3))]
+    print(json.dumps(records[0]), flush=True)
+    for name in args.configs:
+        for objective in args.objective:
+            value = mean_return(CONFIGS[name], objective, args.episodes)
+            record = dict(config=name, objective=objective, episodes=args.episodes, mean_return=round(value, 3))
+            record.update(planner=CONFIGS[name])
+            print(json.dumps(record), flush=True)
+            records.append(record)
+    return records
+
+
+if __name__ == "__main__":
+    main()
