@@ -121,7 +121,15 @@ _PIP_FIG7 = (
 CLAIMS: dict[tuple[str, str], tuple[Claim, ...]] = {
     ("pip-learned", GRID): (
         Claim("Fig. 5: ends above 10", "final_train_return", ">", 10.0),
-        Claim("Fig. 5: ahead of TD3 and CACLA early (first 2000 episodes)", "early_train_return", ">", ("td3", "cacla"), 2000),
+        # the mean training return over the first 2000 episodes (or all, in a shorter run): a shorter run tests the lead
+        # over its own length
+        Claim(
+            "Fig. 5: ahead of TD3 and CACLA early (mean training return, first 2000 episodes)",
+            "early_train_return",
+            ">",
+            ("td3", "cacla"),
+            throughout=True,
+        ),
     ),
     ("pip-perfect", GRID): (Claim("not in Fig. 5 (the paper ran PIP with the learned model there)"),),
     ("td3", GRID): (Claim("Fig. 5: ends above 10", "final_train_return", ">", 10.0),),
