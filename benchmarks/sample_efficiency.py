@@ -30,7 +30,9 @@ return over the last ``--return-window`` episodes (50) reaches ``--return-target
 target of SPEC section 6; the optimum is about 13).
 
 Resumable: each run writes ``<algo>__<env>__seed<k>.json`` into ``--out`` when it finishes; a run whose file exists with
-the same settings is not rerun (``--force`` reruns it). ``summary.json`` (also printed on stdout) and the figure
+the same settings is not rerun (``--force`` reruns it). The settings compared are the command-line ones: after
+editing a bundled configuration (``zoo_configs/*.yml``), pass ``--force`` or delete the affected files.
+``summary.json`` (also printed on stdout) and the figure
 ``sample_efficiency.png`` (evaluation success rate and the moving average of the training return vs. training
 episodes, one column per environment, mean over seeds with a min-max band) and ``summary.md`` (the summary as a
 Markdown table) are written from the per-run files. Each process uses one torch thread.
