@@ -288,6 +288,8 @@ def test_measured_pip_configuration():
         n_particles=50, n_iterations=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20, plan_length=5
     )
     assert "reward_model" not in pendulum and pendulum["learning_starts"] == 1000
+    assert pendulum["dynamics_train_freq"] == 100 and pendulum["dynamics_gradient_steps"] == 100
+    assert "dynamics_train_freq" not in grid  # frozen after pretraining, as in the paper
     assert pendulum["policy_kwargs"]["net_arch"] == [256, 256]
     assert pendulum["policy_kwargs"]["planner_kwargs"] == TABLE_I[PENDULUM]["pso"]
 

@@ -46,3 +46,9 @@ SparsePendulum-v0:
   tau: 1.0
   dynamics_model: learned
   learning_starts: 1000  # random steps (10 episodes) the world model is fitted on
+  # the world model keeps learning from the replay buffer, once per episode (up to 100 gradient steps, early stopping
+  # on a held-out split); Table I freezes it after pretraining. Random exploration rarely brings the pendulum up, so a
+  # frozen model is poor exactly where the swing-up must balance: with it, one of three seeds never found a reward
+  # in 250 episodes (docs/results.md)
+  dynamics_train_freq: 100
+  dynamics_gradient_steps: 100
