@@ -31,13 +31,18 @@ CONFIGS = {
 GAMMA = 0.95
 
 
+def steps_to_goal(states):
+    """Moves of at most ``MAX_STEP`` per axis that ``states`` ``(..., 2)`` need to enter the goal square (0 inside)."""
+    import torch as th
+    from sparse_envs.grid_world import GOAL_HIGH, GOAL_LOW, MAX_STEP
+
+    distance = th.clamp(th.maximum(GOAL_LOW - states, states - GOAL_HIGH), min=0.0).amax(dim=-1)
+    return th.ceil(distance / MAX_STEP - 1e-6)
+
+
 def optimal_value(states):
     """V*(s) of the grid world with gamma 0.95: 20 in the goal square, times 0.95 per step needed to reach it."""
-    import torch as th
-
-    distance = th.clamp(th.maximum(0.45 - states, states - 0.55), min=0.0).amax(dim=-1)
-    steps = th.ceil(distance / 0.1 - 1e-6)
-    return GAMMA**steps / (1.0 - GAMMA)
+    return GAMMA ** steps_to_goal(states) / (1.0 - GAMMA)
 
 
 def optimum(episodes: int) -> float:
@@ -52,14 +57,14 @@ def optimum(episodes: int) -> float:
 
     env = gym.make("ContinuousGridWorld-v0")
     starts = th.as_tensor(np.stack([env.reset(seed=episode)[0] for episode in range(episodes)]))
-    distance = th.clamp(th.maximum(0.45 - starts, starts - 0.55), min=0.0).amax(dim=-1)
-    steps = th.clamp(th.ceil(distance / 0.1 - 1e-6), min=0.0)
-    return float((15.0 - th.clamp(steps - 1.0, min=0.0)).mean())
+    steps = steps_to_goal(starts)
+    return float((env.spec.max_episode_steps - th.clamp(steps - 1.0, min=0.0)).mean())
 
 
 def mean_return(planner_kwargs: dict, objective: str, episodes: int) -> float:
     import gymnasium as gym
     import torch as th
+    from sparse_envs.grid_world import GOAL_HIGH, GOAL_LOW
 
     import sb3_pip  # noqa: F401  (registers the environments)
     from sb3_pip.common.planners import PSOPlanner
@@ -84,8 +89,8 @@ def mean_return(planner_kwargs: dict, objective: str, episodes: int) -> float:
                     state = transition(state.reshape(-1, 2), plans[:, :, step].reshape(-1, 2)).view(batch, particles, 2)
                     if objective == "value":
                         values.append(optimal_value(state))
-                    else:
-                        values.append(((state >= 0.45) & (state <= 0.55)).all(dim=-1).float())
+                    else:  # the sparse reward: 1 inside the goal square (bounds included)
+                        values.append(((state >= GOAL_LOW) & (state <= GOAL_HIGH)).all(dim=-1).float())
                 return th.stack(values, dim=-1)
 
             action = planner.plan(score, 1, generator=generator).actions[0].numpy()

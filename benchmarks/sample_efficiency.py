@@ -11,7 +11,8 @@ Algorithms (``--algos``):
 * ``pip-learned``  PIP with the settings sb3-pip ships, ``zoo_configs/pip.yml`` (chosen by this benchmark; see
   docs/results.md): a learned dynamics model fitted on the first ``learning_starts`` random steps.
 * ``pip-perfect``  the same with the perfect (true) dynamics model and ``learning_starts=0`` (no world model to fit).
-* ``pip-paper``    PIP with the paper's settings, ``zoo_configs/pip.yml`` (Table I of Wulur et al., 2021), learned model.
+* ``pip-paper``    PIP with the paper's settings, ``zoo_configs/pip_paper.yml`` (Table I of Wulur et al., 2021), learned
+  model.
 * ``sac``          Stable-Baselines3's SAC with its defaults (plain MLP 256-256) and gamma 0.95 (SPEC section 6).
 * ``td3``          Stable-Baselines3's TD3 with its defaults, gamma 0.95 and Gaussian exploration noise of standard
   deviation 0.5 in SB3's scaled action units [-1, 1] (SPEC section 6).
@@ -39,8 +40,9 @@ Markdown table) are written from the per-run files. Each process uses one torch 
 
     # quick look (minutes)
     python benchmarks/sample_efficiency.py --algos pip-perfect sac --envs ContinuousGridWorld-v0 --episodes 50 --seeds 1
-    # the targets of SPEC section 6 (about 1.5 h on 2 cores; the command behind docs/results.md)
-    python benchmarks/sample_efficiency.py --episodes 400 --seeds 3 --jobs 2 --eval-episodes 10
+    # the targets of SPEC section 6 (about 2 h on 2 cores; the command behind docs/results.md)
+    python benchmarks/sample_efficiency.py --episodes 400 --episodes-per-env SparsePendulum-v0=250 \
+        --exclude td3-zoo@SparsePendulum-v0 --seeds 3 --jobs 2 --eval-episodes 10
     # an ablation: PIP with the paper's one critic update per episode
     python benchmarks/sample_efficiency.py --algos pip-perfect --pip-kwargs '{"gradient_steps": 1}' --out /tmp/gs1
 """
@@ -271,16 +273,21 @@ def first_reaching(evals: list[dict[str, float]], threshold: float) -> int | Non
     return None
 
 
+def window_means(returns: list[float], window: int) -> np.ndarray:
+    """Means of every ``window`` consecutive training returns: element ``i`` covers episodes ``i + 1 .. i + window``."""
+    return np.convolve(np.asarray(returns, dtype=np.float64), np.ones(window) / window, mode="valid")
+
+
 def first_return_reaching(returns: list[float], target: float, window: int) -> int | None:
     """The first episode count ``e >= window`` whose last ``window`` training returns average at least ``target``."""
     if len(returns) < window:
         return None
-    means = np.convolve(np.asarray(returns, dtype=np.float64), np.ones(window) / window, mode="valid")
-    hits = np.flatnonzero(means >= target - 1e-9)
+    hits = np.flatnonzero(window_means(returns, window) >= target - 1e-9)
     return int(hits[0]) + window if hits.size else None
 
 
 def _spread(values: list[int | None]) -> dict[str, Any]:
+    """How many of the per-seed episode counts ``values`` are not ``None`` (reached), and their mean, min and max."""
     reached = [v for v in values if v is not None]
     return {
         "seeds_reaching": len(reached),
@@ -300,7 +307,7 @@ def summarize(
             if not rows:
                 continue
             firsts = [first_reaching(r["evals"], threshold) for r in rows]
-            reached = [f for f in firsts if f is not None]
+            spread = _spread(firsts)
             finals = [r["evals"][-1] for r in rows if r["evals"]]
             summary.append(
                 {
@@ -309,10 +316,10 @@ def summarize(
                     "seeds": len(rows),
                     "threshold": threshold,
                     "episodes_to_threshold": firsts,
-                    "seeds_reaching_threshold": len(reached),
-                    "episodes_to_threshold_mean": float(np.mean(reached)) if reached else None,
-                    "episodes_to_threshold_min": min(reached) if reached else None,
-                    "episodes_to_threshold_max": max(reached) if reached else None,
+                    "seeds_reaching_threshold": spread["seeds_reaching"],
+                    "episodes_to_threshold_mean": spread["mean"],
+                    "episodes_to_threshold_min": spread["min"],
+                    "episodes_to_threshold_max": spread["max"],
                     "final_success_rate_mean": float(np.mean([f["success_rate"] for f in finals])) if finals else None,
                     "final_return_mean": float(np.mean([f["mean_return"] for f in finals])) if finals else None,
                     "train_return_last10pct_mean": float(np.mean([r["train_return_last10pct"] for r in rows])),
@@ -347,6 +354,11 @@ def plot(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    def band(ax: Any, x: np.ndarray, y: np.ndarray, label: str, **line_kwargs: Any) -> None:
+        """The mean over seeds (rows of ``y``) with a band from the lowest to the highest seed."""
+        (line,) = ax.plot(x, y.mean(axis=0), label=label, **line_kwargs)
+        ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
+
     fig, axes = plt.subplots(2, len(envs), figsize=(6 * len(envs), 8), squeeze=False)
     for ax, env_id in zip(axes[1], envs, strict=True):
         for algo in algos:
@@ -354,11 +366,8 @@ def plot(
             if not rows:
                 continue
             n = min(len(r["train_returns"]) for r in rows)
-            kernel = np.ones(window) / window
-            y = np.array([np.convolve(np.asarray(r["train_returns"][:n]), kernel, mode="valid") for r in rows])
-            x = np.arange(window, n + 1)
-            (line,) = ax.plot(x, y.mean(axis=0), label=f"{algo} ({len(rows)} seeds)")
-            ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
+            y = np.array([window_means(r["train_returns"][:n], window) for r in rows])
+            band(ax, np.arange(window, n + 1), y, f"{algo} ({len(rows)} seeds)")
         if env_id in RETURN_TARGETS:
             ax.axhline(RETURN_TARGETS[env_id], color="grey", linestyle="--", linewidth=0.8)
         ax.set_xlabel("training episodes")
@@ -373,8 +382,7 @@ def plot(
             n_points = min(len(r["evals"]) for r in rows)
             x = np.array([p["episode"] for p in rows[0]["evals"][:n_points]])
             y = np.array([[p["success_rate"] for p in r["evals"][:n_points]] for r in rows])
-            (line,) = ax.plot(x, y.mean(axis=0), marker=".", label=f"{algo} ({len(rows)} seeds)")
-            ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
+            band(ax, x, y, f"{algo} ({len(rows)} seeds)", marker=".")
         ax.axhline(threshold, color="grey", linestyle="--", linewidth=0.8)
         ax.set_title(env_id + (" (swing-up from the lower half)" if env_id == "SparsePendulum-v0" else ""))
         ax.set_xlabel("training episodes")
@@ -448,8 +456,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         nargs="+",
         default=None,
         metavar="UNITS",
-        help="hidden layers of PIP's critic (both PIP variants), overriding pip.yml's (Table I: 1024 512 256 on the "
-        "pendulum, 64 64 32 on the grid world)",
+        help="hidden layers of PIP's critic (every PIP variant), overriding the configuration's (pip.yml: 256 256 on the "
+        "pendulum and 64 64 32 on the grid world; Table I: 1024 512 256 and 64 64 32)",
     )
     parser.add_argument(
         "--pip-kwargs",

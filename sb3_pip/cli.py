@@ -6,7 +6,8 @@ Each subcommand is rl-zoo's own script (its flags and its ``--help``); before ha
 puts these defaults *in front of* the user's arguments, so any flag the user gives wins:
 
 - ``train``: ``--gym-packages sparse_envs --num-threads 1`` and, for pip/cacla/td3/sac, ``-conf <bundled config>``
-  (Table I of Wulur et al., 2021; see :func:`sb3_pip.zoo.config_path`); checkpoints hold the replay buffer with
+  (PIP's measured settings in ``pip.yml``, Table I of Wulur et al., 2021 for cacla and td3, SB3's defaults for sac;
+  see :func:`sb3_pip.zoo.config_path`); checkpoints hold the replay buffer with
   ``--save-replay-buffer``, and ``-i .../rl_model_<N>_steps.zip`` resumes a killed run (:mod:`sb3_pip.zoo.exp_manager`).
 - ``enjoy``: ``--gym-packages sparse_envs --num-threads 1 -f logs`` (rl-zoo would look in ``rl-trained-agents`` and
   try the Hugging Face hub).
@@ -181,8 +182,9 @@ _EPILOG = """\
 Each command takes rl-zoo's flags ('sb3-pip COMMAND --help'), except visualize and reproduce (sb3-pip's own:
 Fig. 2 of the paper for a saved PIP model; the paper's Figs. 5-7 and a results table). sb3-pip registers the
 algorithms pip and cacla (beside rl-zoo's own) and the environments ContinuousGridWorld-v0 and SparsePendulum-v0,
-and defaults to --gym-packages sparse_envs, --num-threads 1, the bundled config of pip, cacla, td3 and sac (Table I
-of the paper), -f logs for enjoy and record-video, and --log-dir logs --no-hub for benchmark. Example:
+and defaults to --gym-packages sparse_envs, --num-threads 1, the bundled config of pip (measured settings; Table I
+is pip_paper.yml), cacla, td3 (Table I of the paper) and sac, -f logs for enjoy and record-video, and --log-dir logs
+--no-hub for benchmark. Example:
 
   sb3-pip train --algo pip --env ContinuousGridWorld-v0 -n 3000 -tb runs --eval-freq 1500
   sb3-pip enjoy --algo pip --env ContinuousGridWorld-v0 --no-render -n 300
