@@ -98,22 +98,13 @@ def test_sb3_env_checker(env_id: str) -> None:
 
 
 # --------------------------------------------------------------------------- grid world
+# the goal square's corners and centre are inside; points just past each edge, and far ones, are not
+GOAL_INSIDE = [(0.45, 0.45), (0.55, 0.55), (0.45, 0.55), (0.55, 0.45), (0.5, 0.5)]
+GOAL_OUTSIDE = [(0.4499, 0.5), (0.5501, 0.5), (0.5, 0.4499), (0.5, 0.5501), (0.56, 0.44), (0.0, 0.0), (1.0, 1.0)]
+
+
 @pytest.mark.parametrize(
-    ("x", "y", "inside"),
-    [
-        (0.45, 0.45, True),
-        (0.55, 0.55, True),
-        (0.45, 0.55, True),
-        (0.55, 0.45, True),
-        (0.5, 0.5, True),
-        (0.4499, 0.5, False),
-        (0.5501, 0.5, False),
-        (0.5, 0.4499, False),
-        (0.5, 0.5501, False),
-        (0.56, 0.44, False),
-        (0.0, 0.0, False),
-        (1.0, 1.0, False),
-    ],
+    ("x", "y", "inside"), [(x, y, True) for x, y in GOAL_INSIDE] + [(x, y, False) for x, y in GOAL_OUTSIDE]
 )
 def test_grid_goal_boundaries(x: float, y: float, inside: bool) -> None:
     env = grid_at(x, y)

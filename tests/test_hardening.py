@@ -517,7 +517,7 @@ def test_a_truncated_replay_buffer_names_the_file(tmp_path):
 
 def test_gamma_out_of_range_is_named_with_a_reward_model():
     for gamma in (1.5, -0.1):
-        with pytest.raises(ValueError, match=rf"^gamma must be a finite number in \[0.0, 1.0\], got {gamma}"):
+        with pytest.raises(ValueError, match=rf"^gamma must be a finite number in \[0, 1\], got {gamma}"):
             quick_model(PIP, reward_model=True, gamma=gamma)
     with pytest.raises(ValueError, match=r"^gamma must be .* got 0.0: with reward_model=True it is also the planner's"):
         quick_model(PIP, reward_model=True, gamma=0.0)

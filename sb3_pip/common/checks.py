@@ -65,14 +65,31 @@ def check_real(
     high_open: bool = False,
     hint: str = "",
 ) -> float:
-    """``value`` as a float if it is a finite real number in the range (open ends with ``low_open`` / ``high_open``),
-    else a ``ValueError`` naming the range."""
-    if not in_range(value, low, high, low_open=low_open, high_open=high_open):
-        left = "(" if low_open else "["
-        right = ")" if high_open else "]"
-        bounds = f" in {left}{'-inf' if low is None else low}, {'inf' if high is None else high}{right}"
-        raise _fail(name, "a finite number" + ("" if low is None and high is None else bounds), value, hint)
-    return float(value)
+    """
+    Check a real-valued argument: finite and within ``[low, high]`` (an open end with ``low_open`` / ``high_open``;
+    ``None``: unbounded on that side).
+
+    :param value: the argument
+    :param name: its name, as the error message shows it
+    :param low: lower bound (``None``: none)
+    :param high: upper bound (``None``: none)
+    :param low_open: whether ``low`` itself is excluded
+    :param high_open: whether ``high`` itself is excluded
+    :param hint: text appended to the error message (how to fix it)
+    :return: ``value`` as a ``float``
+    :raises ValueError: if ``value`` is not such a number, naming the range
+    """
+    if in_range(value, low, high, low_open=low_open, high_open=high_open):
+        return float(value)
+    if low is not None and high is not None:
+        interval = f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    elif low is not None:
+        interval = f"{'>' if low_open else '>='} {low:g}"
+    elif high is not None:
+        interval = f"{'<' if high_open else '<='} {high:g}"
+    else:
+        interval = ""
+    raise _fail(name, f"a finite number {interval}".rstrip(), value, hint)
 
 
 def check_learning_rate(value: Any, name: str) -> None:

@@ -236,15 +236,18 @@ class ValueCriticPolicy(BasePolicy):
         base_save = super().save
         write_atomically(path, base_save, what="the policy")
 
+    #: constructor arguments saved with the policy (``policy.save``), each kept in the attribute of the same name
+    saved_arguments: ClassVar[tuple[str, ...]] = (
+        "net_arch",
+        "activation_fn",
+        "features_extractor_class",
+        "features_extractor_kwargs",
+        "optimizer_class",
+        "optimizer_kwargs",
+    )
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            lr_schedule=self._dummy_schedule,  # not needed to load the policy alone
-            net_arch=self.net_arch,
-            activation_fn=self.activation_fn,
-            features_extractor_class=self.features_extractor_class,
-            features_extractor_kwargs=self.features_extractor_kwargs,
-            optimizer_class=self.optimizer_class,
-            optimizer_kwargs=self.optimizer_kwargs,
-        )
+        data.update({name: getattr(self, name) for name in self.saved_arguments})
+        data.update(lr_schedule=self._dummy_schedule)  # not needed to load the policy alone
         return data

@@ -98,7 +98,38 @@ def evaluate_episodes(model: Any, eval_env: VecEnv, n_episodes: int) -> tuple[fl
     return (float(np.mean(successes)) if successes else None), [float(r) for r in returns]
 
 
-class EpisodeEvalCallback(BaseCallback):
+class _EvalCallback(BaseCallback):
+    """
+    What the episode- and step-budget callbacks share: the evaluation environment and settings, the count of training
+    episodes and their success flags, and the list of evaluations.
+
+    :param eval_env: from :func:`make_eval_env`
+    :param eval_every: training episodes or environment steps between evaluations
+    :param eval_episodes: episodes per evaluation
+    """
+
+    def __init__(self, eval_env: VecEnv, eval_every: int, eval_episodes: int) -> None:
+        super().__init__()
+        self.eval_env = eval_env
+        self.eval_every, self.eval_episodes = eval_every, eval_episodes
+        self.episodes = 0
+        #: one dict per evaluation (the keys are the subclass's)
+        self.evals: list[dict[str, Any]] = []
+        #: ``info["is_success"]`` at the end of each training episode (``None`` where it is missing)
+        self.successes: list[bool | None] = []
+
+    def _count_episodes(self) -> int:
+        """Count the training episodes that ended at this step (and record their success flags); return how many."""
+        ended = 0
+        for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+            if done:
+                ended += 1
+                self.successes.append(bool(info["is_success"]) if "is_success" in info else None)
+        self.episodes += ended
+        return ended
+
+
+class EpisodeEvalCallback(_EvalCallback):
     """
     Counts training episodes, evaluates every ``eval_every`` of them (and after the last), and stops training after
     ``episodes``. The evaluation of an episode count runs at the start of the next rollout, i.e. after the updates that
@@ -111,16 +142,12 @@ class EpisodeEvalCallback(BaseCallback):
     """
 
     def __init__(self, eval_env: VecEnv, episodes: int, eval_every: int, eval_episodes: int) -> None:
-        super().__init__()
-        self.eval_env = eval_env
-        self.n_episodes, self.eval_every, self.eval_episodes = episodes, eval_every, eval_episodes
-        self.episodes = 0
+        super().__init__(eval_env, eval_every, eval_episodes)
+        self.n_episodes = episodes
         self.pending = False
         self.finished = False
         #: one dict per evaluation: ``episode``, ``timesteps``, ``success_rate``, ``mean_return``, ``eval_s``
         self.evals: list[dict[str, Any]] = []
-        #: ``info["is_success"]`` at the end of each training episode (``None`` where it is missing)
-        self.successes: list[bool | None] = []
 
     def _evaluate(self) -> None:
         self.pending = False
@@ -139,12 +166,11 @@ class EpisodeEvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.finished:
             return False
-        for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
-            if done:
-                self.episodes += 1
-                self.successes.append(bool(info["is_success"]) if "is_success" in info else None)
-                if self.episodes % self.eval_every == 0 or self.episodes >= self.n_episodes:
-                    self.pending = True
+        before = self.episodes
+        self._count_episodes()
+        # an evaluation is due where the count passed a multiple of eval_every, or the budget
+        if self.episodes // self.eval_every > before // self.eval_every or self.episodes >= self.n_episodes:
+            self.pending = True
         self.finished = self.episodes >= self.n_episodes
         return True
 
@@ -157,7 +183,7 @@ class EpisodeEvalCallback(BaseCallback):
             self._evaluate()
 
 
-class StepEvalCallback(BaseCallback):
+class StepEvalCallback(_EvalCallback):
     """
     Evaluates every ``eval_every`` environment steps, as SB3's ``EvalCallback`` does (the model as updated by that
     step), and stops training after ``steps``: the evaluation of the last step runs when training ends, after the
@@ -172,17 +198,13 @@ class StepEvalCallback(BaseCallback):
     """
 
     def __init__(self, eval_env: VecEnv, steps: int, eval_every: int, eval_episodes: int) -> None:
-        super().__init__()
-        self.eval_env = eval_env
-        self.steps, self.eval_every, self.eval_episodes = steps, eval_every, eval_episodes
+        super().__init__(eval_env, eval_every, eval_episodes)
+        self.steps = steps
         self.next_eval = min(eval_every, steps)
-        self.episodes = 0
         #: one dict per evaluation: ``step`` (its point in the budget), ``timesteps`` (the model's ``num_timesteps``),
         #: ``episode`` (training episodes finished), ``success_rate``, ``mean_return``, ``std_return``, ``returns`` (of
         #: each episode) and ``eval_s``
         self.evals: list[dict[str, Any]] = []
-        #: ``info["is_success"]`` at the end of each training episode (``None`` where it is missing)
-        self.successes: list[bool | None] = []
 
     def _evaluate(self, step: int) -> None:
         start = time.perf_counter()
@@ -203,10 +225,7 @@ class StepEvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps > self.steps:
             return False
-        for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
-            if done:
-                self.episodes += 1
-                self.successes.append(bool(info["is_success"]) if "is_success" in info else None)
+        self._count_episodes()
         if self.next_eval < self.steps and self.num_timesteps >= self.next_eval:  # the last period's mark passed
             mark = self.next_eval + (self.num_timesteps - self.next_eval) // self.eval_every * self.eval_every
             self._evaluate(mark)

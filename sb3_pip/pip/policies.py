@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -237,21 +237,23 @@ class PIPPolicy(ValueCriticPolicy):
         """Whether the dynamics model returns one prediction per member, ``(n_members, batch, obs_dim)``."""
         return is_ensemble(self.dynamics)
 
+    saved_arguments: ClassVar[tuple[str, ...]] = (
+        *ValueCriticPolicy.saved_arguments,
+        "planner_class",
+        "planner_kwargs",
+        "dynamics_learning_rate",
+        "planner_seed",
+        "ensemble_aggregation",
+        "disagreement_penalty",
+        "reward_model",
+        "reward_model_kwargs",
+        "gamma",
+        "exploration_bonus",
+    )
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(
-            planner_class=self.planner_class,
-            planner_kwargs=self.planner_kwargs,
-            dynamics_model=self.dynamics,
-            dynamics_learning_rate=self.dynamics_learning_rate,
-            planner_seed=self.planner_seed,
-            ensemble_aggregation=self.ensemble_aggregation,
-            disagreement_penalty=self.disagreement_penalty,
-            reward_model=self.reward_model,
-            reward_model_kwargs=self.reward_model_kwargs,
-            gamma=self.gamma,
-            exploration_bonus=self.exploration_bonus,
-        )
+        data.update(dynamics_model=self.dynamics)
         return data
 
     # --- planning -------------------------------------------------------------------------------------------------

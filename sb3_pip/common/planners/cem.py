@@ -43,16 +43,14 @@ class CEMPlanner(WarmStartPlanner):
     :param n_elites: number of best samples that refit the distribution; with a schedule of ``n_particles`` the
         effective value is ``min(n_elites, current population)``
     :param n_iterations: number of CEM iterations, an int >= 0 or a schedule (rounded, at least 0)
-    :param plan_length: number of steps ``N`` of a plan
     :param init_std: initial standard deviation in action units, a number or one per action dimension
         (default ``(high - low) / 2``)
     :param min_std: floor of the standard deviation, relative to the half range ``(high - low) / 2``
     :param momentum: weight of the previous mean / std in the refit, in ``[0, 1)``
-    :param discount: discount factor of the per-step values in the score, in ``(0, 1]``
-    :param warm_start: whether the initial mean is the previous best plan shifted by one step
-    :param device: device of the planner's tensors
-    :param dtype: floating dtype of the plans
     :param n_samples: deprecated name of ``n_particles``
+    :param options: by keyword, ``plan_length``, ``discount``, ``device``, ``dtype`` and ``warm_start`` (the
+        initial mean is the previous best plan shifted by one step) of
+        :class:`~sb3_pip.common.planners.warm_start.WarmStartPlanner`
     """
 
     def __init__(
@@ -62,23 +60,19 @@ class CEMPlanner(WarmStartPlanner):
         n_particles: IntSchedule | None = None,
         n_elites: int = 8,
         n_iterations: IntSchedule = 3,
-        plan_length: int = 5,
+        *,
         init_std: float | np.ndarray | list[float] | None = None,
         min_std: float = 0.05,
         momentum: float = 0.1,
-        discount: float = 1.0,
-        warm_start: bool = True,
-        device: th.device | str = "cpu",
-        dtype: th.dtype = th.float32,
-        *,
         n_samples: IntSchedule | None = None,
+        **options: Any,
     ) -> None:
         if n_samples is not None:
             if n_particles is not None:
                 raise ValueError("Pass only `n_particles` to CEMPlanner (`n_samples` is its deprecated name).")
             warnings.warn(_N_SAMPLES_DEPRECATION, DeprecationWarning, stacklevel=2)
             n_particles = n_samples
-        super().__init__(action_low, action_high, plan_length, discount, warm_start, device, dtype)
+        super().__init__(action_low, action_high, **options)
         self.set_schedules(n_particles=64 if n_particles is None else n_particles, n_iterations=n_iterations)
         self.n_elites = check_int(n_elites, "n_elites", 1)
         check_at_most(self.n_elites, "n_elites", self.n_particles, "n_particles")
@@ -94,7 +88,7 @@ class CEMPlanner(WarmStartPlanner):
                 ) from error
             if not np.all(np.isfinite(std_np)) or np.any(std_np <= 0):
                 raise ValueError(f"`init_std` must be finite and > 0, got {init_std!r}.")
-            std = th.as_tensor(std_np.copy(), dtype=dtype, device=self.device)
+            std = th.as_tensor(std_np.copy(), dtype=self.dtype, device=self.device)
         self.init_std = std
         self.min_std = check_number(min_std, "min_std", 0.0)
         self.momentum = check_number(momentum, "momentum", 0.0, 1.0, high_open=True)

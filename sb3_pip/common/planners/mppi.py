@@ -45,16 +45,14 @@ class MPPIPlanner(WarmStartPlanner):
     :param n_elites: number of best samples that refit the distribution, >= 1 and <= ``n_particles``; with a schedule
         of ``n_particles`` the effective value is ``min(n_elites, current population)``
     :param n_iterations: number of refits, an int >= 0 or a schedule (rounded, at least 0)
-    :param plan_length: number of steps ``N`` of a plan
     :param temperature: inverse temperature of the elite weights, > 0 (larger: closer to taking the best elite; it
         multiplies score differences, so it depends on the scale of the objective)
     :param min_std: floor of the standard deviation, relative to the half range ``(high - low) / 2``, >= 0
     :param max_std: ceiling and initial value of the standard deviation, relative to the half range, > 0 and
         ``>= min_std``
-    :param discount: discount factor of the per-step values in the score, in ``(0, 1]``
-    :param warm_start: whether the initial mean is the previous final mean shifted by one step
-    :param device: device of the planner's tensors
-    :param dtype: floating dtype of the plans
+    :param options: by keyword, ``plan_length``, ``discount``, ``device``, ``dtype`` and ``warm_start`` (the initial
+        mean is the previous final mean shifted by one step) of
+        :class:`~sb3_pip.common.planners.warm_start.WarmStartPlanner`
     """
 
     def __init__(
@@ -64,16 +62,13 @@ class MPPIPlanner(WarmStartPlanner):
         n_particles: IntSchedule = 64,
         n_elites: int = 8,
         n_iterations: IntSchedule = 3,
-        plan_length: int = 5,
+        *,
         temperature: float = 0.5,
         min_std: float = 0.05,
         max_std: float = 1.0,
-        discount: float = 1.0,
-        warm_start: bool = True,
-        device: th.device | str = "cpu",
-        dtype: th.dtype = th.float32,
+        **options: Any,
     ) -> None:
-        super().__init__(action_low, action_high, plan_length, discount, warm_start, device, dtype)
+        super().__init__(action_low, action_high, **options)
         self.set_schedules(n_particles=n_particles, n_iterations=n_iterations)
         self.n_elites = check_int(n_elites, "n_elites", 1, ": at least the best sample refits the distribution")
         check_at_most(self.n_elites, "n_elites", self.n_particles, "n_particles")

@@ -50,17 +50,15 @@ class PSOPlanner(WarmStartPlanner):
     :param action_high: upper bounds of the actions, shape ``(A,)``
     :param n_particles: swarm size ``P``, an int >= 1 or a schedule of ``progress_remaining`` (rounded, at least 1)
     :param n_iterations: number of PSO iterations, an int >= 0 or a schedule (rounded, at least 0)
-    :param plan_length: number of steps ``N`` of a plan
     :param c1: cognitive coefficient (attraction to the personal best), >= 0
     :param c2: social coefficient (attraction to the neighbourhood best), >= 0
     :param w: inertia weight, >= 0
     :param n_neighbors: neighbourhood size ``k`` (``k = 1``: independent particles; ``k = P``: global best PSO);
         with a schedule of ``n_particles`` the effective value is ``min(n_neighbors, current particles)``
-    :param discount: discount factor of the per-step values in the score, in ``(0, 1]``
-    :param warm_start: whether particle 0 starts at the previous best plan shifted by one step
     :param pyswarms_compatible: reproduce pyswarms' initial velocities and its unevaluated last move (see above)
-    :param device: device of the planner's tensors
-    :param dtype: floating dtype of the plans
+    :param options: by keyword, ``plan_length``, ``discount``, ``device``, ``dtype`` and ``warm_start`` (particle 0
+        starts at the previous best plan shifted by one step) of
+        :class:`~sb3_pip.common.planners.warm_start.WarmStartPlanner`
     """
 
     def __init__(
@@ -69,18 +67,15 @@ class PSOPlanner(WarmStartPlanner):
         action_high: Any,
         n_particles: IntSchedule = 50,
         n_iterations: IntSchedule = 3,
-        plan_length: int = 5,
+        *,
         c1: float = 1.4,
         c2: float = 1.4,
         w: float = 0.7,
         n_neighbors: int = 20,
-        discount: float = 1.0,
-        warm_start: bool = True,
         pyswarms_compatible: bool = False,
-        device: th.device | str = "cpu",
-        dtype: th.dtype = th.float32,
+        **options: Any,
     ) -> None:
-        super().__init__(action_low, action_high, plan_length, discount, warm_start, device, dtype)
+        super().__init__(action_low, action_high, **options)
         self.set_schedules(n_particles=n_particles, n_iterations=n_iterations)
         self.n_neighbors = check_int(n_neighbors, "n_neighbors", 1, ": a particle is its own neighbour")
         check_at_most(self.n_neighbors, "n_neighbors", n_particles, "n_particles")

@@ -14,7 +14,7 @@ import numbers
 from collections.abc import Callable
 from typing import Any
 
-from sb3_pip.common.checks import in_range
+from sb3_pip.common.checks import check_real
 
 __all__ = [
     "IntSchedule",
@@ -149,41 +149,20 @@ def evaluate_int_schedule(value: IntSchedule, progress_remaining: float, name: s
     return max(minimum, int(rounded))
 
 
-def check_number(
-    value: Any,
-    name: str,
-    low: float | None = None,
-    high: float | None = None,
-    *,
-    low_open: bool = False,
-    high_open: bool = False,
-    hint: str = "",
-) -> float:
+def check_number(value: Any, name: str, low: float | None = None, high: float | None = None, **bounds: Any) -> float:
     """
-    Check a real-valued argument: finite and within ``[low, high]`` (an open end with ``low_open`` / ``high_open``;
-    ``None``: unbounded on that side).
+    :func:`~sb3_pip.common.checks.check_real` for a planner's hyper-parameter: the same check, with the name in
+    backquotes in the error message.
 
     :param value: the argument
     :param name: its name, for the error message
     :param low: lower bound (``None``: none)
     :param high: upper bound (``None``: none)
-    :param low_open: whether ``low`` itself is excluded
-    :param high_open: whether ``high`` itself is excluded
-    :param hint: text appended to the error message (how to fix it)
+    :param bounds: ``low_open``, ``high_open`` and ``hint`` of :func:`~sb3_pip.common.checks.check_real`
     :return: ``value`` as a ``float``
     :raises ValueError: if ``value`` is not such a number
     """
-    if in_range(value, low, high, low_open=low_open, high_open=high_open):
-        return float(value)
-    if low is not None and high is not None:
-        interval = f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
-    elif low is not None:
-        interval = f"{'>' if low_open else '>='} {low:g}"
-    elif high is not None:
-        interval = f"{'<' if high_open else '<='} {high:g}"
-    else:
-        interval = "finite"
-    raise ValueError(f"`{name}` must be a finite number {interval}, got {value!r}{hint}.")
+    return check_real(value, f"`{name}`", low, high, **bounds)
 
 
 def check_at_most(value: int, name: str, limit: IntSchedule, limit_name: str) -> None:

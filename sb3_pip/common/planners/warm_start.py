@@ -40,24 +40,13 @@ class WarmStartPlanner(BasePlanner):
 
     :param action_low: lower bounds of the actions, shape ``(A,)``, finite
     :param action_high: upper bounds of the actions, shape ``(A,)``, finite, ``>= action_low``
-    :param plan_length: number of steps ``N`` of a plan
-    :param discount: discount factor of the per-step values in the score, in ``(0, 1]``
     :param warm_start: whether to seed each search with the previous plan, shifted by one step
-    :param device: device of all tensors the planner creates (and of the generator passed to :meth:`plan`)
-    :param dtype: floating dtype of the plans
+    :param options: the settings every planner shares, by keyword: ``plan_length``, ``discount``, ``device`` and
+        ``dtype`` of :class:`~sb3_pip.common.planners.base.BasePlanner`
     """
 
-    def __init__(
-        self,
-        action_low: Any,
-        action_high: Any,
-        plan_length: int = 5,
-        discount: float = 1.0,
-        warm_start: bool = True,
-        device: th.device | str = "cpu",
-        dtype: th.dtype = th.float32,
-    ) -> None:
-        super().__init__(action_low, action_high, plan_length, discount, device, dtype)
+    def __init__(self, action_low: Any, action_high: Any, *, warm_start: bool = True, **options: Any) -> None:
+        super().__init__(action_low, action_high, **options)
         if not isinstance(warm_start, (bool, np.bool_)) and warm_start not in (0, 1):
             raise ValueError(f"`warm_start` must be True or False, got {warm_start!r}.")
         self.warm_start = bool(warm_start)
