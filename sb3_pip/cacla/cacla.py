@@ -79,6 +79,8 @@ class CACLA(ValueCriticAlgorithm):
     :param n_steps: n-step returns for the critic and the TD errors (1: TD(0), the paper's)
     :param skip_non_finite: a NaN or infinite observation, reward or action raises a ``ValueError`` as it enters the
         replay buffer (``False``), or its step is left out with a warning and counted in ``rollout/non_finite_skipped``
+    :param torch_threads: torch threads while ``learn()`` and ``predict()`` run, torch's setting given back after (1:
+        fastest for these small networks on a CPU); ``None`` leaves torch's setting alone
     :param policy_kwargs: keyword arguments of the policy (``net_arch``, ``activation_fn``, ``actor_activation_fn``,
         ``features_extractor_kwargs`` ...)
     :param stats_window_size: window of the rollout statistics
@@ -119,6 +121,7 @@ class CACLA(ValueCriticAlgorithm):
         optimize_memory_usage: bool = False,
         n_steps: int = 1,
         skip_non_finite: bool = False,
+        torch_threads: int | None = 1,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -223,22 +226,26 @@ class CACLA(ValueCriticAlgorithm):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
 
             # TD errors with the critic before its update (the paper's order), then the critic's TD(0) step
-            critic_loss, td_errors = td0_critic_step(self.critic, target, self.critic.optimizer, replay_data, self.gamma)
-            critic_losses.append(critic_loss)
+            with self.phase_clock.phase("critic"):
+                critic_loss, td_errors = td0_critic_step(self.critic, target, self.critic.optimizer, replay_data, self.gamma)
+                critic_losses.append(critic_loss)
 
             # Actor: regress pi(s) toward the executed (scaled) action where delta > 0
-            counts = self._actor_update_counts(td_errors.squeeze(-1))
-            positive_fractions.append((counts > 0).float().mean().item())
-            for step in range(int(counts.max().item()) if len(counts) else 0):
-                selected = counts > step
-                actions = self.actor(replay_data.observations[selected])
-                actor_loss = F.mse_loss(actions, replay_data.actions[selected])
-                actor_losses.append(optimizer_step(self.actor.optimizer, actor_loss, "actor's loss"))
-                actor_steps += 1
+            with self.phase_clock.phase("actor"):
+                counts = self._actor_update_counts(td_errors.squeeze(-1))
+                positive_fractions.append((counts > 0).float().mean().item())
+                for step in range(int(counts.max().item()) if len(counts) else 0):
+                    selected = counts > step
+                    actions = self.actor(replay_data.observations[selected])
+                    actor_loss = F.mse_loss(actions, replay_data.actions[selected])
+                    actor_losses.append(optimizer_step(self.actor.optimizer, actor_loss, "actor's loss"))
+                    actor_steps += 1
 
             # Target network: Polyak update every target_update_interval steps (when there is one)
-            self._update_target_network(self.critic, self.critic_target)
+            with self.phase_clock.phase("critic"):
+                self._update_target_network(self.critic, self.critic_target)
         self.policy.set_training_mode(False)
+        self.phase_clock.record(self.logger)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/actor_learning_rate", actor_lr)

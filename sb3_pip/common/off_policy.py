@@ -35,6 +35,8 @@ from sb3_pip.common.checks import check_bool, check_int_arg, check_kwargs, check
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor, update_normalizers
 from sb3_pip.common.files import is_path, write_atomically
 from sb3_pip.common.flatten import flatten_dict_observations
+from sb3_pip.common.threads import torch_threads
+from sb3_pip.common.timing import PhaseClock
 
 SelfValueCriticAlgorithm = TypeVar("SelfValueCriticAlgorithm", bound="ValueCriticAlgorithm")
 
@@ -228,10 +230,12 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
     :param skip_non_finite: what a NaN or infinite observation, reward or action does as it enters the replay buffer:
         ``False`` raises a ``ValueError`` naming it, the env and the step; ``True`` leaves that step's transitions out
         (of every env: the buffer stores them together), warns and counts them (``rollout/non_finite_skipped``)
+    :param torch_threads: torch threads while ``learn()`` and ``predict()`` run (torch's own setting is given back when
+        they return); ``None`` leaves torch's setting alone
     """
 
     #: the arguments this class keeps for itself, not SB3's ``OffPolicyAlgorithm``
-    _OWN_ARGUMENTS = ("target_update_interval", "_init_setup_model", "skip_non_finite")
+    _OWN_ARGUMENTS = ("target_update_interval", "_init_setup_model", "skip_non_finite", "torch_threads")
 
     def __init__(
         self,
@@ -259,6 +263,7 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         device: th.device | str,
         _init_setup_model: bool,
         skip_non_finite: bool = False,
+        torch_threads: int | None = 1,
     ) -> None:
         policy, env = split_policy_and_env(type(self).__name__, policy, env, self.policy_aliases, _init_setup_model)
         check_int_arg(stats_window_size, "stats_window_size", 1, ": the episodes the rollout statistics average over")
@@ -275,6 +280,9 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         # SB3's load() (which builds the model with _init_setup_model=False, then sets the saved attributes) keeps True
         self._legacy_rbf_default = not _init_setup_model
         self.skip_non_finite = skip_non_finite
+        self.torch_threads = torch_threads
+        #: seconds of ``learn()`` per phase (``time/<phase>_s`` in the logs), from zero at each ``reset_num_timesteps``
+        self.phase_clock = PhaseClock()
         #: environment transitions left out of the replay buffer for a non-finite value (``skip_non_finite=True``)
         self.non_finite_skipped = 0
 
@@ -312,6 +320,8 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         check_int_arg(self.n_steps, "n_steps", 1, ": 1 is TD(0)")
         check_bool(self.optimize_memory_usage, "optimize_memory_usage")
         check_bool(self.skip_non_finite, "skip_non_finite")
+        hint = ": 1 is fastest for small networks on a CPU; None leaves torch's setting alone"
+        check_int_arg(self.torch_threads, "torch_threads", 1, hint, allow_none=True)
         check_kwargs(self.replay_buffer_kwargs, "replay_buffer_kwargs")
         policy_kwargs = check_kwargs(self.policy_kwargs, "policy_kwargs")
         check_kwargs(policy_kwargs.get("features_extractor_kwargs"), "features_extractor_kwargs")
@@ -442,7 +452,7 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_rollout_collected"]
+        return [*super()._excluded_save_params(), "_rollout_collected", "phase_clock"]
 
     # --- files ----------------------------------------------------------------------------------------------------
 
@@ -536,12 +546,27 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> SelfValueCriticAlgorithm:
         """Train for ``total_timesteps`` environment steps (default 10,000: 100 pendulum episodes); TensorBoard runs are
-        named ``tb_log_name`` (default: the algorithm's name)."""
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        named ``tb_log_name`` (default: the algorithm's name). It runs with ``torch_threads`` torch threads, callbacks
+        included, and gives torch's setting back when it returns."""
+        if reset_num_timesteps or not hasattr(self, "phase_clock"):
+            self.phase_clock = PhaseClock()  # a loaded model has none
+        with torch_threads(self.torch_threads):
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after)."""
+        with torch_threads(self.torch_threads):
+            return super().predict(observation, state, episode_start, deterministic)

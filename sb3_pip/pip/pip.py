@@ -90,6 +90,8 @@ class PIP(ValueCriticAlgorithm):
     :param n_steps: n-step returns for the critic (1: TD(0))
     :param skip_non_finite: a NaN or infinite observation, reward or action raises a ``ValueError`` as it enters the
         replay buffer (``False``), or its step is left out with a warning and counted in ``rollout/non_finite_skipped``
+    :param torch_threads: torch threads while ``learn()`` and ``predict()`` run, torch's setting given back after (1:
+        fastest for these small networks on a CPU); ``None`` leaves torch's setting alone
     :param policy_kwargs: keyword arguments of :class:`PIPPolicy` (``net_arch``, ``planner_class``,
         ``planner_kwargs``, ``ensemble_aggregation`` ...)
     :param stats_window_size: window of the rollout statistics
@@ -135,6 +137,7 @@ class PIP(ValueCriticAlgorithm):
         optimize_memory_usage: bool = False,
         n_steps: int = 1,
         skip_non_finite: bool = False,
+        torch_threads: int | None = 1,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -264,7 +267,8 @@ class PIP(ValueCriticAlgorithm):
             return super()._sample_action(learning_starts, action_noise, n_envs)
         self.policy.update_progress(self._current_progress_remaining)
         start = time.perf_counter()
-        actions = super()._sample_action(learning_starts, action_noise, n_envs)
+        with self.phase_clock.phase("planning"):
+            actions = super()._sample_action(learning_starts, action_noise, n_envs)
         self.policy.record_planning(self.logger, time.perf_counter() - start, n_envs)
         return actions
 
@@ -279,26 +283,29 @@ class PIP(ValueCriticAlgorithm):
         self._update_learning_rate([self.policy.optimizer] + ([reward_optimizer] if reward_optimizer is not None else []))
         critic, critic_target = self.policy.critic, self.policy.critic_target
         target = self._bootstrap_critic(critic, critic_target)
-        losses, reward_losses = [], []
+        losses, reward_losses, clock = [], [], self.phase_clock
         for _ in range(gradient_steps):
             self._n_updates += 1
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            # Critic: one TD(0) step on (r + gamma (1 - done) V_target(s') - V(s))^2
-            losses.append(td0_critic_step(critic, target, self.policy.optimizer, replay_data, self.gamma)[0])
-            # Target network: Polyak update every target_update_interval steps (when there is one)
-            self._update_target_network(critic, critic_target)
+            with clock.phase("critic"):
+                # Critic: one TD(0) step on (r + gamma (1 - done) V_target(s') - V(s))^2
+                losses.append(td0_critic_step(critic, target, self.policy.optimizer, replay_data, self.gamma)[0])
+                # Target network: Polyak update every target_update_interval steps (when there is one)
+                self._update_target_network(critic, critic_target)
             # Reward model: one regression step on the same minibatch (actions back in the environment's units)
             if reward_net is not None and reward_optimizer is not None:
-                actions = unscale_actions(replay_data.actions, self.action_space)  # type: ignore[arg-type]
-                reward_loss = reward_net.loss(
-                    replay_data.observations, actions, replay_data.next_observations, replay_data.rewards
-                )
-                reward_losses.append(optimizer_step(reward_optimizer, reward_loss, "reward model's loss"))
+                with clock.phase("reward_model"):
+                    actions = unscale_actions(replay_data.actions, self.action_space)  # type: ignore[arg-type]
+                    obs, next_obs = replay_data.observations, replay_data.next_observations
+                    reward_loss = reward_net.loss(obs, actions, next_obs, replay_data.rewards)
+                    reward_losses.append(optimizer_step(reward_optimizer, reward_loss, "reward model's loss"))
         self.policy.set_training_mode(False)
 
         # Dynamics model: an online update on the replay buffer, when one is due
         if self.dynamics_trainer is not None:
-            self.dynamics_trainer.train_online(self.replay_buffer, self.num_timesteps, self.logger)  # type: ignore[arg-type]
+            with clock.phase("dynamics"):
+                self.dynamics_trainer.train_online(self.replay_buffer, self.num_timesteps, self.logger)  # type: ignore[arg-type]
+        clock.record(self.logger)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if losses:
@@ -311,7 +318,8 @@ class PIP(ValueCriticAlgorithm):
         if self.dynamics_trainer is None:
             raise ValueError(f"The dynamics model ({type(self.policy.dynamics).__name__}) has nothing to fit.")
         buffer = self.replay_buffer
-        return self.dynamics_trainer.pretrain(buffer, self.num_timesteps, self.seed, self.logger, self.verbose)  # type: ignore[arg-type]
+        with self.phase_clock.phase("dynamics"):
+            return self.dynamics_trainer.pretrain(buffer, self.num_timesteps, self.seed, self.logger, self.verbose)  # type: ignore[arg-type]
 
     def save_dynamics(self, path: str | os.PathLike) -> None:
         """Save the learned dynamics model (single or ensemble) alone, to reuse it in other runs

@@ -16,7 +16,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_pip.common.checks import check_bool, check_int_arg, check_kwargs, check_layers, check_real
-from sb3_pip.common.dynamics import is_ensemble, is_trainable
+from sb3_pip.common.dynamics import is_ensemble, is_trainable, unroll
 from sb3_pip.common.features import RBFFeaturesExtractor
 from sb3_pip.common.planners import BasePlanner, PlanResult, get_planner_class
 from sb3_pip.common.reward_model import RewardModel
@@ -264,12 +264,9 @@ class PIPPolicy(ValueCriticPolicy):
         batch, n_particles, plan_length, _ = plans.shape
         state = obs.unsqueeze(1).expand(batch, n_particles, obs.shape[-1]).reshape(batch * n_particles, -1)
         actions = plans.reshape(batch * n_particles, plan_length, -1)
-        states = []
-        for step in range(plan_length):
-            state = self.dynamics(state, actions[:, step])  # an ensemble: (K, B * P, obs_dim) after the first step
-            states.append(state)
-        lead = state.shape[:-2]  # () or (K,)
-        return th.stack(states, dim=-2).reshape(*lead, batch, n_particles, plan_length, -1)
+        states = unroll(self.dynamics, state, actions)  # (*K, B * P, N, obs_dim)
+        lead = states.shape[:-3]  # () or (K,)
+        return states.reshape(*lead, batch, n_particles, plan_length, -1)
 
     def step_values(self, obs: th.Tensor, plans: th.Tensor, states: th.Tensor) -> th.Tensor:
         """Per-step values of ``plans`` ``(B, P, N, A)`` given their predicted ``states`` ``(*K, B, P, N, obs_dim)``:

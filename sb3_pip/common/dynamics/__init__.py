@@ -22,6 +22,8 @@ from sb3_pip.common.dynamics.base import (
     check_dynamics_module,
     is_ensemble,
     is_trainable,
+    step_by_step,
+    unroll,
 )
 from sb3_pip.common.dynamics.delta import DeltaDynamics, check_angle_pairs
 from sb3_pip.common.dynamics.ensemble import EnsembleDynamics
@@ -62,5 +64,7 @@ __all__ = [
     "load_dynamics",
     "make_dynamics",
     "replay_transitions",
+    "step_by_step",
+    "unroll",
     "unscale_actions",
 ]

@@ -29,6 +29,11 @@ must then provide everything the trainer uses (``TRAINABLE_MEMBERS``):
 
 A model without ``loss`` is fixed: used as it is, never trained.
 
+**Unrolling (optional).** A model may define ``rollout(obs, actions)``: ``obs`` ``(batch, obs_dim)`` and a sequence
+of actions ``(batch, N, act_dim)`` to the states that ``forward`` applied step after step gives, ``(batch, N,
+obs_dim)`` (an ensemble: ``(n_members, batch, N, obs_dim)``), computed faster. Without it the planner calls
+``forward`` once per step (:func:`unroll`).
+
 **Saving.** The learned models (:class:`~sb3_pip.common.dynamics.DeltaDynamics`) also write themselves to one
 file, ``save(path)``, which :func:`~sb3_pip.common.dynamics.load_dynamics` reads back. Any model travels
 inside a saved PIP.
@@ -59,6 +64,25 @@ TRAINABLE_MEMBERS: dict[str, str] = {
 TRAINABLE_ENSEMBLE_MEMBERS: dict[str, str] = {
     "member_losses": "member_losses(obs, action, next_obs) -> (n_members,) tensor",
 }
+
+
+def step_by_step(model: nn.Module, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """
+    Unroll ``actions`` ``(batch, N, act_dim)`` from ``obs`` ``(batch, obs_dim)`` with one ``model(state, action)``
+    call per step: ``(batch, N, obs_dim)``, or ``(n_members, batch, N, obs_dim)`` for an ensemble (after the first
+    step each member goes on from its own prediction).
+    """
+    states, state = [], obs
+    for step in range(actions.shape[1]):
+        state = model(state, actions[:, step])
+        states.append(state)
+    return th.stack(states, dim=-2)
+
+
+def unroll(model: nn.Module, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """The model's own ``rollout`` where it has one, else :func:`step_by_step` (same arguments and result)."""
+    rollout = getattr(model, "rollout", None)
+    return rollout(obs, actions) if callable(rollout) else step_by_step(model, obs, actions)
 
 
 def is_trainable(module: nn.Module) -> bool:

@@ -12,7 +12,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_pip.common.checks import check_bool
-from sb3_pip.common.dynamics.base import BoxModule
+from sb3_pip.common.dynamics.base import BoxModule, step_by_step
 from sb3_pip.common.dynamics.model_file import read_dynamics_file, write_dynamics_file
 
 
@@ -120,6 +120,51 @@ class DeltaDynamics(BoxModule):
     def forward(self, obs: th.Tensor, action: th.Tensor) -> th.Tensor:
         next_obs = obs + self._normalised_delta(obs, action) * self.delta_std + self.delta_mean
         return self.project(next_obs)
+
+    def affine_layers(self) -> list[tuple[th.Tensor, th.Tensor]] | None:
+        """
+        The network of :meth:`_net_forward` as affine layers with the activation between them, for :meth:`rollout`:
+        ``(weight, bias)`` pairs with ``x @ weight + bias`` (``weight`` ``(in, out)``, or ``(n_members, in, out)`` for
+        an ensemble), or ``None`` where the network is not such a stack (then :meth:`rollout` calls :meth:`forward`).
+        """
+        return None
+
+    def hidden_activation(self, x: th.Tensor) -> th.Tensor:
+        """The activation between the :meth:`affine_layers`."""
+        raise NotImplementedError
+
+    def rollout(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """
+        The states that :meth:`forward` applied step after step gives: ``obs`` ``(M, obs_dim)``, ``actions``
+        ``(M, N, act_dim)`` -> ``(M, N, obs_dim)``, or ``(n_members, M, N, obs_dim)`` for an ensemble (each member
+        unrolls its own states).
+
+        The same numbers as the loop, in fewer operations: the normalisers are folded into the first and last layers
+        once per call, and the action part of the first layer is computed for all ``N`` steps in one product.
+        """
+        layers = self.affine_layers()
+        if layers is None:
+            return step_by_step(self, obs, actions)
+        weights, biases = [weight for weight, _ in layers], [bias for _, bias in layers]
+        # the output normaliser into the last layer: (h @ W + b) * std + mean == h @ (W * std) + (b * std + mean)
+        weights[-1], biases[-1] = weights[-1] * self.delta_std, biases[-1] * self.delta_std + self.delta_mean
+        # the input normaliser into the first: ((x - mean) / std) @ W == x @ (W / std) - ((mean / std) @ W)
+        obs_part, act_part = weights[0][..., : self.obs_dim, :], weights[0][..., self.obs_dim :, :]
+        obs_weight, act_weight = obs_part / self.obs_std[:, None], act_part / self.act_std[:, None]
+        obs_shift = (self.obs_mean / self.obs_std).unsqueeze(0) @ obs_part  # (1, out) or (n_members, 1, out)
+        first_bias = biases[0] - obs_shift - (self.act_mean / self.act_std).unsqueeze(0) @ act_part
+        batch, n_steps, _ = actions.shape
+        # the action half of the first layer, for every step at once: (*K, M, N, out)
+        act_terms = actions.reshape(batch * n_steps, -1) @ act_weight + first_bias
+        act_terms = act_terms.reshape(*act_terms.shape[:-2], batch, n_steps, -1)
+        states, state = [], obs
+        for step in range(n_steps):
+            out = state @ obs_weight + act_terms[..., step, :]
+            for weight, bias in zip(weights[1:], biases[1:], strict=True):
+                out = self.hidden_activation(out) @ weight + bias
+            state = self.project(state + out)
+            states.append(state)
+        return th.stack(states, dim=-2)
 
     # --- training contract ----------------------------------------------------------------------------------------
 

@@ -93,6 +93,14 @@ class EnsembleDynamics(DeltaDynamics):
                 h = self.activation(h)
         return h.reshape(self._n_members, *lead, h.shape[-1])
 
+    def affine_layers(self) -> list[tuple[th.Tensor, th.Tensor]] | None:
+        if type(self)._net_forward is not EnsembleDynamics._net_forward:
+            return None  # a subclass with a network of its own
+        return list(zip(self.weights, self.biases, strict=True))
+
+    def hidden_activation(self, x: th.Tensor) -> th.Tensor:
+        return self.activation(x)
+
     def constructor_kwargs(self) -> dict[str, Any]:
         return {
             **super().constructor_kwargs(),

@@ -50,5 +50,13 @@ class LearnedDynamics(DeltaDynamics):
     def _net_forward(self, x: th.Tensor) -> th.Tensor:
         return self.net(x)
 
+    def affine_layers(self) -> list[tuple[th.Tensor, th.Tensor]] | None:
+        if type(self)._net_forward is not LearnedDynamics._net_forward:
+            return None  # a subclass with a network of its own
+        return [(module.weight.T, module.bias) for module in self.net if isinstance(module, nn.Linear)]
+
+    def hidden_activation(self, x: th.Tensor) -> th.Tensor:
+        return self.net[1](x)  # create_mlp: Linear, activation, Linear, ...
+
     def constructor_kwargs(self) -> dict[str, Any]:
         return {**super().constructor_kwargs(), "net_arch": self.net_arch, "activation_fn": self.activation_fn}

@@ -1,0 +1,209 @@
+"""Training throughput: seconds per 1,000 steps of the whole ``learn()`` loop, PIP beside SB3's SAC, TD3 and CrossQ.
+
+Part 1, throughput: for each task and algorithm, one model built from the project's rl-zoo configuration files
+(``zoo_configs/<algo>.yml``, the section of the task where there is one, else the algorithm's defaults) learns
+``--steps`` environment steps in this process, one after the other, on one torch thread. Each record has the
+seconds per 1,000 steps over the whole call (random warm-up steps included), and for PIP the split that
+``model.phase_clock`` keeps (planning, critic, reward model, dynamics; the rest is environment steps, the replay
+buffer and SB3's bookkeeping), and the same rate over the steps after the random warm-up and the first model fit
+(``trained_*``). ``ratios`` divides PIP's steps/s by each baseline's on the same task, over the whole call and over
+the trained steps.
+
+Part 2, the thread trap: ``PIP(task)`` as written (its default ``torch_threads=1``) against the same model with
+``torch_threads=None`` (torch's default threads, the behaviour before ``torch_threads`` existed) and against a user
+who set one thread globally, each training ``--trap-steps`` steps and answering 500 ``predict`` calls, first alone
+and then beside a busy process (a Python loop on one core).
+
+    python benchmarks/throughput.py                      # both parts, the tasks and algorithms below
+    python benchmarks/throughput.py --parts trap         # the thread trap only
+    python benchmarks/throughput.py --tasks Pendulum-v1 --algos pip sac --steps 2000
+
+The JSON is printed and written to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+TASKS = ("SparsePendulum-v0", "ContinuousGridWorld-v0", "Pendulum-v1")
+ALGOS = ("pip", "sac", "td3", "crossq")
+CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
+
+
+def section_or_defaults(algo: str, task: str) -> str | None:
+    """The project's configuration file of ``algo`` when it has a section for ``task``, else ``None`` (defaults)."""
+    import yaml
+
+    path = CONFIGS / f"{algo}.yml"
+    if not path.exists():
+        return None
+    with open(path, encoding="utf-8") as file:
+        return str(path) if task in (yaml.safe_load(file) or {}) else None
+
+
+def build(algo: str, task: str, seed: int = 0, **hyperparams: Any) -> Any:
+    """The model of ``algo`` on ``task`` with the project's settings (``hyperparams`` replace them)."""
+    import gymnasium as gym
+    import sparse_envs  # noqa: F401  (registers the project's ids)
+
+    from sb3_pip.experiments.specs import AlgoConfig
+    from sb3_pip.experiments.training import build_model
+
+    config = AlgoConfig(algo, section_or_defaults(algo, task), hyperparams)
+    return build_model(config, task, gym.make(task), seed)
+
+
+class WarmUpEnd(BaseCallback):
+    """Notes the wall clock at the end of the first step past ``learning_starts`` (the first fit of a learned
+    dynamics model included), so the rate of the steps after the warm-up can be told apart."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.at: tuple[int, float] | None = None
+
+    def _on_step(self) -> bool:
+        if self.at is None and self.num_timesteps > self.model.learning_starts:
+            self.at = (self.num_timesteps, time.perf_counter())
+        return True
+
+
+def throughput(algo: str, task: str, steps: int) -> dict[str, Any]:
+    """Train ``algo`` on ``task`` for ``steps`` steps and time the whole ``learn()`` call, and its part after the
+    random warm-up (``learning_starts``) and the first model fit."""
+    model = build(algo, task)
+    warm_up = WarmUpEnd()
+    start = time.perf_counter()
+    model.learn(steps, callback=warm_up)
+    end = time.perf_counter()
+    seconds = end - start
+    if warm_up.at is None or warm_up.at[0] >= steps:
+        raise ValueError(f"--steps {steps} does not go past {algo}'s learning_starts={model.learning_starts} on {task}")
+    trained_steps, trained_s = steps - warm_up.at[0], end - warm_up.at[1]
+    record: dict[str, Any] = {
+        "task": task,
+        "algo": algo,
+        "config": "zoo_configs" if section_or_defaults(algo, task) else "defaults",
+        "steps": steps,
+        "learning_starts": int(model.learning_starts),
+        "seconds": round(seconds, 2),
+        "s_per_1000_steps": round(1000.0 * seconds / steps, 2),
+        "steps_per_s": round(steps / seconds, 1),
+        "trained_s_per_1000_steps": round(1000.0 * trained_s / trained_steps, 2),
+        "trained_steps_per_s": round(trained_steps / trained_s, 1),
+    }
+    clock = getattr(model, "phase_clock", None)
+    if clock is not None:
+        record["phases_s"] = {name: round(value, 2) for name, value in sorted(clock.seconds.items())}
+        record["phases_s"]["rest"] = round(seconds - sum(clock.seconds.values()), 2)
+    return record
+
+
+def trap_case(case: str, task: str, steps: int, default_threads: int) -> dict[str, Any]:
+    """One case of the thread trap: training and ``predict`` seconds."""
+    import numpy as np
+    import torch as th
+
+    th.set_num_threads(1 if case == "global_one_thread" else default_threads)
+    model = build("pip", task, torch_threads=None if case == "torch_default_threads" else 1)
+    start = time.perf_counter()
+    model.learn(steps)
+    train_s = time.perf_counter() - start
+    obs = np.stack([model.observation_space.sample() for _ in range(8)])
+    start = time.perf_counter()
+    for index in range(500):
+        model.predict(obs[index % 8], deterministic=True)
+    predict_s = time.perf_counter() - start
+    threads_after = th.get_num_threads()
+    th.set_num_threads(default_threads)
+    return {
+        "case": case,
+        "train_s": round(train_s, 2),
+        "steps_per_s": round(steps / train_s, 1),
+        "predict_ms": round(2.0 * predict_s, 3),
+        "torch_threads_after": threads_after,
+    }
+
+
+def thread_trap(task: str, steps: int) -> list[dict[str, Any]]:
+    """The three cases, alone and beside a busy process, with each one's ratio to the global-one-thread case."""
+    import torch as th
+
+    default_threads = th.get_num_threads()
+    cases = ("pip_as_written", "torch_default_threads", "global_one_thread")
+    records = []
+    for beside in ("nothing", "busy_process"):
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if beside == "busy_process" else None
+        try:
+            results = [trap_case(case, task, steps, default_threads) for case in cases]
+        finally:
+            if busy is not None:
+                busy.kill()
+                busy.wait()
+        reference = results[-1]
+        for result in results:
+            result.update(
+                beside=beside,
+                task=task,
+                default_threads=default_threads,
+                train_ratio_to_one_thread=round(result["steps_per_s"] / reference["steps_per_s"], 2),
+                predict_ratio_to_one_thread=round(reference["predict_ms"] / result["predict_ms"], 2),
+            )
+            records.append(result)
+    return records
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--parts", nargs="+", default=["throughput", "trap"], choices=["throughput", "trap"])
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--algos", nargs="+", default=list(ALGOS))
+    parser.add_argument("--steps", type=int, default=3000, help="steps per throughput run (default 3000)")
+    parser.add_argument("--trap-task", default="SparsePendulum-v0")
+    parser.add_argument("--trap-steps", type=int, default=1500, help="steps per thread-trap run (default 1500)")
+    parser.add_argument("--out", default="docs/data/throughput/throughput.json")
+    args = parser.parse_args()
+
+    import torch as th
+
+    result: dict[str, Any] = {
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "torch": th.__version__,
+            "torch_default_threads": th.get_num_threads(),
+        },
+        "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
+    }
+    if "trap" in args.parts:
+        result["thread_trap"] = thread_trap(args.trap_task, args.trap_steps)
+    if "throughput" in args.parts:
+        default_threads = th.get_num_threads()
+        th.set_num_threads(1)  # the baselines too: their small networks are fastest on one thread here as well
+        records = [throughput(algo, task, args.steps) for task in args.tasks for algo in args.algos]
+        th.set_num_threads(default_threads)
+        result["throughput"] = records
+        for key in ("steps_per_s", "trained_steps_per_s"):
+            speed = {(r["task"], r["algo"]): r[key] for r in records}
+            result[f"ratios_{key}"] = {
+                f"{task} pip/{algo}": round(speed[task, "pip"] / speed[task, algo], 2)
+                for task in args.tasks
+                for algo in args.algos
+                if algo != "pip" and (task, "pip") in speed and (task, algo) in speed
+            }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
