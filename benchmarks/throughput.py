@@ -9,6 +9,10 @@ buffer and SB3's bookkeeping), and the same rate over the steps after the random
 (``trained_*``). ``ratios`` divides PIP's steps/s by each baseline's on the same task, over the whole call and over
 the trained steps.
 
+Part 3 (``--parts paper_grid``, about 15 minutes): the paper-scale grid-world run, PIP with Table I's settings
+(``zoo_configs/pip_paper.yml``) for 20,000 episodes over ``--grid-envs`` environments that the planner plans for in
+one batch, timed, then evaluated on 100 episodes.
+
 Part 2, the thread trap: ``PIP(task)`` as written (its default ``torch_threads=1``) against the same model with
 ``torch_threads=None`` (torch's default threads, the behaviour before ``torch_threads`` existed) and against a user
 who set one thread globally, each training ``--trap-steps`` steps and answering 500 ``predict`` calls, first alone
@@ -162,14 +166,52 @@ def thread_trap(task: str, steps: int) -> list[dict[str, Any]]:
     return records
 
 
+def paper_grid(n_envs: int, episodes: int, eval_episodes: int) -> dict[str, Any]:
+    """The paper-scale grid-world run: PIP with Table I's settings (``zoo_configs/pip_paper.yml``) for ``episodes``
+    training episodes over ``n_envs`` environments planned as one batch, timed, then evaluated."""
+    import sparse_envs  # noqa: F401  (registers the project's ids)
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_pip.experiments.evaluation import EpisodeEvalCallback, make_eval_env
+    from sb3_pip.experiments.specs import AlgoConfig
+    from sb3_pip.experiments.training import build_model
+
+    task = "ContinuousGridWorld-v0"
+    env = make_vec_env(task, n_envs=n_envs, seed=0)
+    model = build_model(AlgoConfig("pip", str(CONFIGS / "pip_paper.yml")), task, env, seed=0)
+    callback = EpisodeEvalCallback(make_eval_env(task, 0), episodes, episodes, eval_episodes)
+    start = time.perf_counter()
+    model.learn(10 * episodes * 15, callback=callback)  # the callback stops it after the episodes
+    seconds = time.perf_counter() - start
+    final = callback.evals[-1] if callback.evals else {}
+    return {
+        "task": task,
+        "config": "zoo_configs/pip_paper.yml (Table I)",
+        "n_envs": n_envs,
+        "episodes": callback.episodes,
+        "steps": int(model.num_timesteps),
+        "minutes": round(seconds / 60.0, 1),
+        "minutes_without_final_eval": round((seconds - final.get("eval_s", 0.0)) / 60.0, 1),
+        "steps_per_s": round(model.num_timesteps / seconds, 1),
+        "phases_s": {name: round(value, 1) for name, value in sorted(model.phase_clock.seconds.items())},
+        "final_eval_success_rate": final.get("success_rate"),
+        "final_eval_mean_return": final.get("mean_return"),
+        "eval_episodes": eval_episodes,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--parts", nargs="+", default=["throughput", "trap"], choices=["throughput", "trap"])
+    parser.add_argument(
+        "--parts", nargs="+", default=["throughput", "trap"], choices=["throughput", "trap", "paper_grid"], help="what to run"
+    )
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--algos", nargs="+", default=list(ALGOS))
     parser.add_argument("--steps", type=int, default=3000, help="steps per throughput run (default 3000)")
     parser.add_argument("--trap-task", default="SparsePendulum-v0")
     parser.add_argument("--trap-steps", type=int, default=1500, help="steps per thread-trap run (default 1500)")
+    parser.add_argument("--grid-envs", type=int, default=64, help="environments of the paper-scale grid run (default 64)")
+    parser.add_argument("--grid-episodes", type=int, default=20_000, help="its training episodes (default 20,000)")
     parser.add_argument("--out", default="docs/data/throughput/throughput.json")
     args = parser.parse_args()
 
@@ -200,6 +242,9 @@ def main() -> None:
                 for algo in args.algos
                 if algo != "pip" and (task, "pip") in speed and (task, algo) in speed
             }
+    if "paper_grid" in args.parts:
+        th.set_num_threads(1)
+        result["paper_grid"] = paper_grid(args.grid_envs, args.grid_episodes, eval_episodes=100)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(result, indent=2))

@@ -16,6 +16,16 @@ from sb3_pip.common.dynamics.base import BoxModule, step_by_step
 from sb3_pip.common.dynamics.model_file import read_dynamics_file, write_dynamics_file
 
 
+def _affine(x: th.Tensor, weight: th.Tensor, shift: th.Tensor) -> th.Tensor:
+    """``x @ weight + shift`` in one fused product: ``weight`` ``(in, out)`` with ``x`` ``(M, in)``, or
+    ``(n_members, in, out)`` with ``x`` ``(M, in)`` (shared by the members) or ``(n_members, M, in)``."""
+    if weight.dim() == 2:
+        return th.addmm(shift, x, weight)
+    if x.dim() == 2:
+        x = x.expand(weight.shape[0], *x.shape)
+    return th.baddbmm(shift, x, weight)
+
+
 def check_angle_pairs(angle_pairs: Sequence[Sequence[int]], obs_dim: int) -> tuple[tuple[int, int], ...]:
     """
     Validate ``(cos, sin)`` index pairs of an observation of ``obs_dim`` dimensions.
@@ -62,6 +72,8 @@ class DeltaDynamics(BoxModule):
     kind: ClassVar[str] = ""
     #: whether :meth:`forward` returns one prediction per member, ``(n_members, batch, obs_dim)``
     is_ensemble: ClassVar[bool] = False
+    #: rows :meth:`rollout` unrolls at a time
+    rollout_rows: ClassVar[int] = 512
 
     def __init__(
         self,
@@ -140,11 +152,16 @@ class DeltaDynamics(BoxModule):
         unrolls its own states).
 
         The same numbers as the loop, in fewer operations: the normalisers are folded into the first and last layers
-        once per call, and the action part of the first layer is computed for all ``N`` steps in one product.
+        once per call, the action part of the first layer is computed for all ``N`` steps in one product, and rows are
+        unrolled :attr:`rollout_rows` at a time (their activations stay in the CPU's cache).
         """
         layers = self.affine_layers()
         if layers is None:
             return step_by_step(self, obs, actions)
+        if obs.shape[0] > self.rollout_rows:
+            rows = self.rollout_rows
+            parts = [self.rollout(o, a) for o, a in zip(obs.split(rows), actions.split(rows), strict=True)]
+            return th.cat(parts, dim=-3)
         weights, biases = [weight for weight, _ in layers], [bias for _, bias in layers]
         # the output normaliser into the last layer: (h @ W + b) * std + mean == h @ (W * std) + (b * std + mean)
         weights[-1], biases[-1] = weights[-1] * self.delta_std, biases[-1] * self.delta_std + self.delta_mean
@@ -159,9 +176,9 @@ class DeltaDynamics(BoxModule):
         act_terms = act_terms.reshape(*act_terms.shape[:-2], batch, n_steps, -1)
         states, state = [], obs
         for step in range(n_steps):
-            out = state @ obs_weight + act_terms[..., step, :]
+            out = _affine(state, obs_weight, act_terms[..., step, :])
             for weight, bias in zip(weights[1:], biases[1:], strict=True):
-                out = self.hidden_activation(out) @ weight + bias
+                out = _affine(self.hidden_activation(out), weight, bias)
             state = self.project(state + out)
             states.append(state)
         return th.stack(states, dim=-2)

@@ -99,7 +99,7 @@ class EnsembleDynamics(DeltaDynamics):
         return list(zip(self.weights, self.biases, strict=True))
 
     def hidden_activation(self, x: th.Tensor) -> th.Tensor:
-        return self.activation(x)
+        return th.relu_(x) if type(self.activation) is nn.ReLU else self.activation(x)  # x is a fresh product
 
     def constructor_kwargs(self) -> dict[str, Any]:
         return {

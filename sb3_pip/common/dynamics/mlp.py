@@ -56,7 +56,8 @@ class LearnedDynamics(DeltaDynamics):
         return [(module.weight.T, module.bias) for module in self.net if isinstance(module, nn.Linear)]
 
     def hidden_activation(self, x: th.Tensor) -> th.Tensor:
-        return self.net[1](x)  # create_mlp: Linear, activation, Linear, ...
+        activation = self.net[1]  # create_mlp: Linear, activation, Linear, ...
+        return th.relu_(x) if type(activation) is nn.ReLU else activation(x)  # x is a fresh product: in place is safe
 
     def constructor_kwargs(self) -> dict[str, Any]:
         return {**super().constructor_kwargs(), "net_arch": self.net_arch, "activation_fn": self.activation_fn}
