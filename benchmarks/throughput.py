@@ -9,6 +9,9 @@ buffer and SB3's bookkeeping), and the same rate over the steps after the random
 (``trained_*``). ``ratios`` divides PIP's steps/s by each baseline's on the same task, over the whole call and over
 the trained steps.
 
+Part 4 (``--parts rollout``): decisions per second of the planner with the learned models' fused rollout against
+one ``forward`` call per plan step, alternated in one process.
+
 Part 3 (``--parts paper_grid``, about 15 minutes): the paper-scale grid-world run, PIP with Table I's settings
 (``zoo_configs/pip_paper.yml``) for 20,000 episodes over ``--grid-envs`` environments that the planner plans for in
 one batch, timed, then evaluated on 100 episodes.
@@ -200,11 +203,57 @@ def paper_grid(n_envs: int, episodes: int, eval_episodes: int) -> dict[str, Any]
     }
 
 
+def rollout_speed(repeats: int = 3, decisions: int = 20) -> list[dict[str, Any]]:
+    """Decisions per second of PIP's planner with the learned models' fused rollout against the step-by-step loop
+    (one ``forward`` per step), alternated in one process: SparsePendulum-v0 with one env (pip.yml) and the grid world
+    with 64 envs (Table I)."""
+    import numpy as np
+    import torch as th
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import sb3_pip.pip.policies as policies
+    from sb3_pip.common.dynamics import step_by_step, unroll
+    from sb3_pip.experiments.specs import AlgoConfig
+    from sb3_pip.experiments.training import build_model
+
+    records = []
+    for task, n_envs, conf in (("SparsePendulum-v0", 1, "pip"), ("ContinuousGridWorld-v0", 64, "pip_paper")):
+        env = make_vec_env(task, n_envs=n_envs, seed=0)
+        model = build_model(AlgoConfig("pip", str(CONFIGS / f"{conf}.yml"), {"dynamics_epochs": 2}), task, env, seed=0)
+        model.learn(model.learning_starts + 20 * n_envs)
+        obs = model.env.reset()
+        seconds: dict[str, list[float]] = {"fused": [], "step_by_step": []}
+        try:
+            for _ in range(repeats):
+                for name, function in (("fused", unroll), ("step_by_step", step_by_step)):
+                    policies.unroll = function  # the name PIPPolicy.imagine calls
+                    start = time.perf_counter()
+                    for _ in range(decisions):
+                        actions, _ = model.predict(obs)
+                        obs, *_ = model.env.step(actions)
+                    seconds[name].append(time.perf_counter() - start)
+        finally:
+            policies.unroll = unroll
+        rate = {name: n_envs * decisions * repeats / sum(values) for name, values in seconds.items()}
+        records.append(
+            {
+                "task": task,
+                "config": f"zoo_configs/{conf}.yml",
+                "n_envs": n_envs,
+                "decisions_per_s_fused": round(rate["fused"], 1),
+                "decisions_per_s_step_by_step": round(rate["step_by_step"], 1),
+                "speedup": round(rate["fused"] / rate["step_by_step"], 2),
+                "spread_s": {name: [round(float(x), 2) for x in np.array(v)] for name, v in seconds.items()},
+            }
+        )
+        th.set_num_threads(1)
+    return records
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument(
-        "--parts", nargs="+", default=["throughput", "trap"], choices=["throughput", "trap", "paper_grid"], help="what to run"
-    )
+    parts = ["throughput", "trap", "paper_grid", "rollout"]
+    parser.add_argument("--parts", nargs="+", default=parts[:2], choices=parts, help="what to run (default: throughput trap)")
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--algos", nargs="+", default=list(ALGOS))
     parser.add_argument("--steps", type=int, default=3000, help="steps per throughput run (default 3000)")
@@ -242,6 +291,9 @@ def main() -> None:
                 for algo in args.algos
                 if algo != "pip" and (task, "pip") in speed and (task, algo) in speed
             }
+    if "rollout" in args.parts:
+        th.set_num_threads(1)
+        result["rollout"] = rollout_speed()
     if "paper_grid" in args.parts:
         th.set_num_threads(1)
         result["paper_grid"] = paper_grid(args.grid_envs, args.grid_episodes, eval_episodes=100)

@@ -1,0 +1,50 @@
+"""The training-throughput benchmark (benchmarks/throughput.py) on tiny settings: what its JSON holds."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(tmp_path: Path, *arguments: str) -> dict:
+    out = tmp_path / "throughput.json"
+    command = [sys.executable, str(ROOT / "benchmarks" / "throughput.py"), *arguments, "--out", str(out)]
+    subprocess.run(command, check=True, cwd=ROOT, capture_output=True, timeout=600)
+    return json.loads(out.read_text())
+
+
+@pytest.mark.slow
+def test_throughput_and_thread_trap_records(tmp_path: Path) -> None:
+    result = run(
+        tmp_path,
+        *("--parts", "throughput", "trap", "--tasks", "ContinuousGridWorld-v0", "--algos", "pip", "sac"),
+        *("--steps", "400", "--trap-task", "ContinuousGridWorld-v0", "--trap-steps", "60"),
+    )
+    pip, sac = result["throughput"]
+    assert (pip["algo"], sac["algo"]) == ("pip", "sac") and pip["config"] == sac["config"] == "zoo_configs"
+    assert pip["steps"] == sac["steps"] == 400 and pip["trained_steps_per_s"] > 0 and sac["trained_steps_per_s"] > 0
+    assert {"planning", "critic", "reward_model", "rest"} <= set(pip["phases_s"])
+    ratio = result["ratios_trained_steps_per_s"]["ContinuousGridWorld-v0 pip/sac"]
+    assert abs(ratio - pip["trained_steps_per_s"] / sac["trained_steps_per_s"]) < 0.02 * ratio + 0.01
+    trap = result["thread_trap"]
+    assert [(r["beside"], r["case"]) for r in trap] == [
+        (beside, case)
+        for beside in ("nothing", "busy_process")
+        for case in ("pip_as_written", "torch_default_threads", "global_one_thread")
+    ]
+    default = result["machine"]["torch_default_threads"]
+    # PIP gives torch's setting back after learn() and predict(), whatever the case set
+    assert [r["torch_threads_after"] for r in trap] == [default, default, 1] * 2
+    assert all(r["train_ratio_to_one_thread"] > 0 for r in trap)
+
+
+def test_the_paper_scale_grid_run_reports_its_wall_clock(tmp_path: Path) -> None:
+    grid = run(tmp_path, "--parts", "paper_grid", "--grid-envs", "2", "--grid-episodes", "6")["paper_grid"]
+    assert grid["n_envs"] == 2 and grid["episodes"] >= 6 and grid["steps"] > 0 and grid["minutes"] >= 0
+    assert grid["eval_episodes"] == 100 and 0.0 <= grid["final_eval_success_rate"] <= 1.0
