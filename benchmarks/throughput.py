@@ -275,14 +275,24 @@ def main() -> None:
         },
         "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
     }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def write() -> None:  # after each part and each run, so that a long run can be followed and its start kept
+        out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+
     if "trap" in args.parts:
         result["thread_trap"] = thread_trap(args.trap_task, args.trap_steps)
+        write()
     if "throughput" in args.parts:
         default_threads = th.get_num_threads()
         th.set_num_threads(1)  # the baselines too: their small networks are fastest on one thread here as well
-        records = [throughput(algo, task, args.steps) for task in args.tasks for algo in args.algos]
+        records = result["throughput"] = []
+        for task in args.tasks:
+            for algo in args.algos:
+                records.append(throughput(algo, task, args.steps))
+                write()
         th.set_num_threads(default_threads)
-        result["throughput"] = records
         for key in ("steps_per_s", "trained_steps_per_s"):
             speed = {(r["task"], r["algo"]): r[key] for r in records}
             result[f"ratios_{key}"] = {
@@ -297,8 +307,7 @@ def main() -> None:
     if "paper_grid" in args.parts:
         th.set_num_threads(1)
         result["paper_grid"] = paper_grid(args.grid_envs, args.grid_episodes, eval_episodes=100)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    write()
     print(json.dumps(result, indent=2))
 
 
