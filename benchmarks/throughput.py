@@ -141,21 +141,38 @@ def trap_case(case: str, task: str, steps: int, default_threads: int) -> dict[st
     }
 
 
-def thread_trap(task: str, steps: int) -> list[dict[str, Any]]:
-    """The three cases, alone and beside a busy process, with each one's ratio to the global-one-thread case."""
+def thread_trap(task: str, steps: int, rounds: int = 2) -> list[dict[str, Any]]:
+    """The three cases, alone and beside a busy process, after an untimed warm-up run, each timed ``rounds`` times
+    in turn (its mean kept), with each one's ratio to the global-one-thread case."""
     import torch as th
 
     default_threads = th.get_num_threads()
     cases = ("pip_as_written", "torch_default_threads", "global_one_thread")
+    trap_case(cases[-1], task, min(steps, 200), default_threads)  # imports and first calls, untimed
     records = []
     for beside in ("nothing", "busy_process"):
         busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if beside == "busy_process" else None
         try:
-            results = [trap_case(case, task, steps, default_threads) for case in cases]
+            timed = [[trap_case(case, task, steps, default_threads) for case in cases] for _ in range(rounds)]
         finally:
             if busy is not None:
                 busy.kill()
                 busy.wait()
+        results = []
+        for index, case in enumerate(cases):
+            runs = [round_[index] for round_ in timed]
+            train_s, predict_ms = sum(r["train_s"] for r in runs) / rounds, sum(r["predict_ms"] for r in runs) / rounds
+            results.append(
+                {
+                    **runs[-1],
+                    "case": case,
+                    "rounds": rounds,
+                    "train_s": round(train_s, 2),
+                    "steps_per_s": round(steps / train_s, 1),
+                    "predict_ms": round(predict_ms, 3),
+                    "train_s_each": [r["train_s"] for r in runs],
+                }
+            )
         reference = results[-1]
         for result in results:
             result.update(
@@ -266,16 +283,25 @@ def main() -> None:
 
     import torch as th
 
-    result: dict[str, Any] = {
-        "machine": {
-            "platform": platform.platform(),
-            "cpu_count": os.cpu_count(),
-            "torch": th.__version__,
-            "torch_default_threads": th.get_num_threads(),
-        },
-        "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
-    }
     out = Path(args.out)
+    # the parts run before (another command) are kept: each part can be rerun alone
+    result: dict[str, Any] = json.loads(out.read_text(encoding="utf-8")) if out.exists() else {}
+    commands = {
+        **result.get("commands", {}),
+        **{part: " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]) for part in args.parts},
+    }
+    result.pop("command", None)
+    result.update(
+        {
+            "machine": {
+                "platform": platform.platform(),
+                "cpu_count": os.cpu_count(),
+                "torch": th.__version__,
+                "torch_default_threads": th.get_num_threads(),
+            },
+            "commands": commands,
+        }
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
 
     def write() -> None:  # after each part and each run, so that a long run can be followed and its start kept

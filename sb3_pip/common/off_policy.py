@@ -35,7 +35,7 @@ from sb3_pip.common.checks import check_bool, check_int_arg, check_kwargs, check
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor, update_normalizers
 from sb3_pip.common.files import is_path, write_atomically
 from sb3_pip.common.flatten import flatten_dict_observations
-from sb3_pip.common.threads import torch_threads
+from sb3_pip.common.threads import torch_threads, with_torch_threads
 from sb3_pip.common.timing import PhaseClock
 
 SelfValueCriticAlgorithm = TypeVar("SelfValueCriticAlgorithm", bound="ValueCriticAlgorithm")
@@ -560,13 +560,5 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
                 progress_bar=progress_bar,
             )
 
-    def predict(
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after)."""
-        with torch_threads(self.torch_threads):
-            return super().predict(observation, state, episode_start, deterministic)
+    #: SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after)
+    predict = with_torch_threads(OffPolicyAlgorithm.predict)

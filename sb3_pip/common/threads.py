@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import functools
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Any, TypeVar
 
 import torch as th
 
-__all__ = ["torch_threads"]
+__all__ = ["torch_threads", "with_torch_threads"]
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 @contextmanager
@@ -30,3 +34,15 @@ def torch_threads(n_threads: int | None) -> Iterator[None]:
         yield
     finally:
         th.set_num_threads(previous)
+
+
+def with_torch_threads(method: F) -> F:
+    """``method`` (of an object with a ``torch_threads`` attribute) run inside :func:`torch_threads`, with the
+    method's own signature and docstring."""
+
+    @functools.wraps(method)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        with torch_threads(self.torch_threads):
+            return method(self, *args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
