@@ -24,6 +24,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 ENV_ID = "ContinuousGridWorld-v0"
+#: the arguments of the command that each run gets as they are
+RUN_SETTINGS = ("episodes", "planner", "gradient_steps", "learning_starts", "eval_episodes", "monitor_dir")
 PLANNERS = {
     "paper": dict(n_particles=50, n_iterations=3, plan_length=10, c1=0.5, c2=0.5, w=0.3, n_neighbors=20),
     "default": dict(n_particles=50, n_iterations=3, plan_length=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20),
@@ -113,20 +115,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = parser.parse_args(argv)
     if args.full_gridworld:
         args.episodes, args.seeds = 20_000, 1
-    configs = [
-        dict(
-            model=model,
-            seed=seed,
-            episodes=args.episodes,
-            planner=args.planner,
-            gradient_steps=args.gradient_steps,
-            learning_starts=args.learning_starts,
-            eval_episodes=args.eval_episodes,
-            monitor_dir=args.monitor_dir,
-        )
-        for model in args.models
-        for seed in range(args.seeds)
-    ]
+    # the settings every run shares, by their argument names
+    shared = {name: getattr(args, name) for name in RUN_SETTINGS}
+    configs = [dict(model=model, seed=seed, **shared) for model in args.models for seed in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         records = list(pool.map(run, configs))
     summary = []
