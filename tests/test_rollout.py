@@ -48,13 +48,15 @@ def test_rollout_matches_forward_step_by_step(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", ["mlp", "ensemble"])
-def test_rows_unrolled_in_chunks_give_the_same_states(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_large_batch_is_unrolled_step_by_step_with_the_same_states(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     th.manual_seed(0)
     model = with_normalisers(MODELS[name]())
     obs, actions = th.as_tensor(np.stack([OBS.sample() for _ in range(11)])), th.rand(11, 3, 2)
-    whole = model.rollout(obs, actions)
-    monkeypatch.setattr(type(model), "rollout_rows", 4)
-    th.testing.assert_close(model.rollout(obs, actions), whole)
+    fused = model.rollout(obs, actions)
+    monkeypatch.setattr(type(model), "fused_rollout_rows", 10)  # 11 rows: past it
+    looped = model.rollout(obs, actions)
+    th.testing.assert_close(looped, step_by_step(model, obs, actions), rtol=0, atol=0)
+    th.testing.assert_close(looped, fused, rtol=1e-4, atol=1e-4)
 
 
 def test_a_subclass_with_its_own_network_is_unrolled_step_by_step() -> None:

@@ -72,8 +72,9 @@ class DeltaDynamics(BoxModule):
     kind: ClassVar[str] = ""
     #: whether :meth:`forward` returns one prediction per member, ``(n_members, batch, obs_dim)``
     is_ensemble: ClassVar[bool] = False
-    #: rows :meth:`rollout` unrolls at a time
-    rollout_rows: ClassVar[int] = 512
+    #: the most rows :meth:`rollout` unrolls with the fused products (on the project's CPU machine they were faster
+    #: for one env's swarm of 250 rows and slower for 64 envs' 3,200)
+    fused_rollout_rows: ClassVar[int] = 1024
 
     def __init__(
         self,
@@ -152,16 +153,13 @@ class DeltaDynamics(BoxModule):
         unrolls its own states).
 
         The same numbers as the loop, in fewer operations: the normalisers are folded into the first and last layers
-        once per call, the action part of the first layer is computed for all ``N`` steps in one product, and rows are
-        unrolled :attr:`rollout_rows` at a time (their activations stay in the CPU's cache).
+        once per call, and the action part of the first layer is computed for all ``N`` steps in one product. That
+        pays off for small batches, where the cost is the number of operations; past :attr:`fused_rollout_rows` rows,
+        where the products themselves dominate, the loop is used.
         """
         layers = self.affine_layers()
-        if layers is None:
+        if layers is None or obs.shape[0] > self.fused_rollout_rows:
             return step_by_step(self, obs, actions)
-        if obs.shape[0] > self.rollout_rows:
-            rows = self.rollout_rows
-            parts = [self.rollout(o, a) for o, a in zip(obs.split(rows), actions.split(rows), strict=True)]
-            return th.cat(parts, dim=-3)
         weights, biases = [weight for weight, _ in layers], [bias for _, bias in layers]
         # the output normaliser into the last layer: (h @ W + b) * std + mean == h @ (W * std) + (b * std + mean)
         weights[-1], biases[-1] = weights[-1] * self.delta_std, biases[-1] * self.delta_std + self.delta_mean
@@ -171,12 +169,13 @@ class DeltaDynamics(BoxModule):
         obs_shift = (self.obs_mean / self.obs_std).unsqueeze(0) @ obs_part  # (1, out) or (n_members, 1, out)
         first_bias = biases[0] - obs_shift - (self.act_mean / self.act_std).unsqueeze(0) @ act_part
         batch, n_steps, _ = actions.shape
-        # the action half of the first layer, for every step at once: (*K, M, N, out)
-        act_terms = actions.reshape(batch * n_steps, -1) @ act_weight + first_bias
-        act_terms = act_terms.reshape(*act_terms.shape[:-2], batch, n_steps, -1)
+        # the action half of the first layer, for every step at once, step-major so that each step's rows are
+        # contiguous: (*K, N, M, out)
+        act_terms = actions.transpose(0, 1).reshape(n_steps * batch, -1) @ act_weight + first_bias
+        act_terms = act_terms.reshape(*act_terms.shape[:-2], n_steps, batch, -1)
         states, state = [], obs
         for step in range(n_steps):
-            out = _affine(state, obs_weight, act_terms[..., step, :])
+            out = _affine(state, obs_weight, act_terms[..., step, :, :])
             for weight, bias in zip(weights[1:], biases[1:], strict=True):
                 out = _affine(self.hidden_activation(out), weight, bias)
             state = self.project(state + out)
