@@ -225,7 +225,6 @@ def rollout_speed(repeats: int = 3, decisions: int = 20) -> list[dict[str, Any]]
     (one ``forward`` per step), alternated in one process: SparsePendulum-v0 with one env (pip.yml) and the grid world
     with 64 envs (Table I)."""
     import numpy as np
-    import torch as th
     from stable_baselines3.common.env_util import make_vec_env
 
     import sb3_pip.pip.policies as policies
@@ -263,7 +262,6 @@ def rollout_speed(repeats: int = 3, decisions: int = 20) -> list[dict[str, Any]]
                 "spread_s": {name: [round(float(x), 2) for x in np.array(v)] for name, v in seconds.items()},
             }
         )
-        th.set_num_threads(1)
     return records
 
 

@@ -35,7 +35,7 @@ from sb3_pip.common.checks import check_bool, check_int_arg, check_kwargs, check
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor, update_normalizers
 from sb3_pip.common.files import is_path, write_atomically
 from sb3_pip.common.flatten import flatten_dict_observations
-from sb3_pip.common.threads import torch_threads, with_torch_threads
+from sb3_pip.common.threads import with_torch_threads
 from sb3_pip.common.timing import PhaseClock
 
 SelfValueCriticAlgorithm = TypeVar("SelfValueCriticAlgorithm", bound="ValueCriticAlgorithm")
@@ -536,6 +536,7 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         if self._uses_target_network and self._n_updates % self.target_update_interval == 0:
             polyak_update(critic.parameters(), critic_target.parameters(), self.tau)
 
+    @with_torch_threads
     def learn(
         self: SelfValueCriticAlgorithm,
         total_timesteps: int = DEFAULT_TOTAL_TIMESTEPS,
@@ -548,17 +549,16 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         """Train for ``total_timesteps`` environment steps (default 10,000: 100 pendulum episodes); TensorBoard runs are
         named ``tb_log_name`` (default: the algorithm's name). It runs with ``torch_threads`` torch threads, callbacks
         included, and gives torch's setting back when it returns."""
-        if reset_num_timesteps or not hasattr(self, "phase_clock"):
-            self.phase_clock = PhaseClock()  # a loaded model has none
-        with torch_threads(self.torch_threads):
-            return super().learn(
-                total_timesteps=total_timesteps,
-                callback=callback,
-                log_interval=log_interval,
-                tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
-                reset_num_timesteps=reset_num_timesteps,
-                progress_bar=progress_bar,
-            )
+        if reset_num_timesteps:
+            self.phase_clock.reset()
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
 
     #: SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after)
     predict = with_torch_threads(OffPolicyAlgorithm.predict)

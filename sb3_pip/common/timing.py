@@ -33,7 +33,11 @@ class PhaseClock:
         try:
             yield
         finally:
-            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+            self.add(name, time.perf_counter() - start)
+
+    def add(self, name: str, seconds: float) -> None:
+        """Add ``seconds`` measured elsewhere to the phase ``name``."""
+        self.seconds[name] = self.seconds.get(name, 0.0) + seconds
 
     def record(self, logger: Logger) -> None:
         """Record each phase's seconds as ``time/<phase>_s``."""

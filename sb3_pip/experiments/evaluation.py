@@ -113,20 +113,20 @@ class _EvalCallback(BaseCallback):
         self.eval_env = eval_env
         self.eval_every, self.eval_episodes = eval_every, eval_episodes
         self.episodes = 0
-        #: one dict per evaluation (the keys are the subclass's)
+        #: one dict per evaluation: for the episode budget ``episode``, ``timesteps``, ``success_rate``,
+        #: ``mean_return``, ``eval_s``; for the step budget ``step`` (its point in the budget), ``timesteps`` (the
+        #: model's ``num_timesteps``), ``episode`` (training episodes finished), ``success_rate``, ``mean_return``,
+        #: ``std_return``, ``returns`` (of each episode) and ``eval_s``
         self.evals: list[dict[str, Any]] = []
         #: ``info["is_success"]`` at the end of each training episode (``None`` where it is missing)
         self.successes: list[bool | None] = []
 
-    def _count_episodes(self) -> int:
-        """Count the training episodes that ended at this step (and record their success flags); return how many."""
-        ended = 0
+    def _count_episodes(self) -> None:
+        """Count the training episodes that ended at this step and record their success flags."""
         for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
             if done:
-                ended += 1
+                self.episodes += 1
                 self.successes.append(bool(info["is_success"]) if "is_success" in info else None)
-        self.episodes += ended
-        return ended
 
 
 class EpisodeEvalCallback(_EvalCallback):
@@ -146,8 +146,6 @@ class EpisodeEvalCallback(_EvalCallback):
         self.n_episodes = episodes
         self.pending = False
         self.finished = False
-        #: one dict per evaluation: ``episode``, ``timesteps``, ``success_rate``, ``mean_return``, ``eval_s``
-        self.evals: list[dict[str, Any]] = []
 
     def _evaluate(self) -> None:
         self.pending = False
@@ -201,10 +199,6 @@ class StepEvalCallback(_EvalCallback):
         super().__init__(eval_env, eval_every, eval_episodes)
         self.steps = steps
         self.next_eval = min(eval_every, steps)
-        #: one dict per evaluation: ``step`` (its point in the budget), ``timesteps`` (the model's ``num_timesteps``),
-        #: ``episode`` (training episodes finished), ``success_rate``, ``mean_return``, ``std_return``, ``returns`` (of
-        #: each episode) and ``eval_s``
-        self.evals: list[dict[str, Any]] = []
 
     def _evaluate(self, step: int) -> None:
         start = time.perf_counter()

@@ -267,9 +267,10 @@ class PIP(ValueCriticAlgorithm):
             return super()._sample_action(learning_starts, action_noise, n_envs)
         self.policy.update_progress(self._current_progress_remaining)
         start = time.perf_counter()
-        with self.phase_clock.phase("planning"):
-            actions = super()._sample_action(learning_starts, action_noise, n_envs)
-        self.policy.record_planning(self.logger, time.perf_counter() - start, n_envs)
+        actions = super()._sample_action(learning_starts, action_noise, n_envs)
+        elapsed = time.perf_counter() - start
+        self.phase_clock.add("planning", elapsed)
+        self.policy.record_planning(self.logger, elapsed, n_envs)
         return actions
 
     def _on_episodes_end(self, dones: np.ndarray) -> None:
