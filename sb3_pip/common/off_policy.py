@@ -35,7 +35,7 @@ from sb3_pip.common.checks import check_bool, check_int_arg, check_kwargs, check
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor, update_normalizers
 from sb3_pip.common.files import is_path, write_atomically
 from sb3_pip.common.flatten import flatten_dict_observations
-from sb3_pip.common.threads import with_torch_threads
+from sb3_pip.common.threads import torch_threads, with_torch_threads
 from sb3_pip.common.timing import PhaseClock
 
 SelfValueCriticAlgorithm = TypeVar("SelfValueCriticAlgorithm", bound="ValueCriticAlgorithm")
@@ -536,7 +536,6 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         if self._uses_target_network and self._n_updates % self.target_update_interval == 0:
             polyak_update(critic.parameters(), critic_target.parameters(), self.tau)
 
-    @with_torch_threads
     def learn(
         self: SelfValueCriticAlgorithm,
         total_timesteps: int = DEFAULT_TOTAL_TIMESTEPS,
@@ -551,14 +550,15 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         included, and gives torch's setting back when it returns."""
         if reset_num_timesteps:
             self.phase_clock.reset()
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        with torch_threads(self.torch_threads):  # not the decorator: learn() keeps its own defaults for SB3's tools
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
 
     #: SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after)
     predict = with_torch_threads(OffPolicyAlgorithm.predict)
