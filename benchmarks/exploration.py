@@ -11,6 +11,9 @@ Variants (``--variants``):
 * ``ensemble``          a 5-member ensemble (``dynamics_model="ensemble"``), values averaged over the members.
 * ``bonus-<beta>``      the ensemble plus the optimism bonus ``exploration_bonus=<beta>`` in the plan score while
   training (each predicted step's value gains beta times the members' disagreement), e.g. ``bonus-1``.
+* ``rnd-<beta>``        one learned model, and the intrinsic reward ``intrinsic_reward=<beta>``: the critic learns
+  each transition's reward plus beta times the novelty of its next observation (random network distillation), e.g.
+  ``rnd-1``.
 
 Each run writes ``<variant>__<env>__seed<k>.json`` into ``--out`` and is reused when it exists (``--force`` reruns).
 ``summary.json`` (also printed) aggregates per (variant, environment). Each process uses one torch thread:
@@ -38,7 +41,9 @@ def variant_kwargs(variant: str) -> dict:
         return {"dynamics_model": "ensemble"}
     if variant.startswith("bonus-"):
         return {"dynamics_model": "ensemble", "policy_kwargs": {"exploration_bonus": float(variant[len("bonus-") :])}}
-    raise ValueError(f"unknown variant {variant!r}: learned, ensemble or bonus-<beta>")
+    if variant.startswith("rnd-"):
+        return {"intrinsic_reward": float(variant[len("rnd-") :])}
+    raise ValueError(f"unknown variant {variant!r}: learned, ensemble, bonus-<beta> or rnd-<beta>")
 
 
 def run(config: dict) -> dict:

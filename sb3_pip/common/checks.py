@@ -10,6 +10,7 @@ from typing import Any
 from torch import nn
 
 __all__ = [
+    "build_with",
     "check_activation",
     "check_bool",
     "check_int_arg",
@@ -125,3 +126,11 @@ def check_activation(value: Any, name: str) -> type[nn.Module]:
         hint = ": pass the class, e.g. torch.nn.ReLU (not torch.nn.ReLU())" if isinstance(value, nn.Module) else ""
         raise _fail(name, "a torch.nn.Module class such as torch.nn.ReLU", value, hint)
     return value
+
+
+def build_with(cls: Any, name: str, *args: Any, **kwargs: Any) -> Any:
+    """``cls(*args, **kwargs)``, with a ``ValueError`` naming the argument ``name`` whose keywords ``cls`` refuses."""
+    try:
+        return cls(*args, **kwargs)
+    except TypeError as error:
+        raise ValueError(f"{name} do not fit {cls.__name__}: {error}. Pass only that class's keyword arguments.") from error

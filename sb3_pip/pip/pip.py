@@ -16,7 +16,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from torch import nn
 
-from sb3_pip.common.checks import check_bool, check_kwargs, check_real
+from sb3_pip.common.checks import build_with, check_bool, check_kwargs, check_real
 from sb3_pip.common.dynamics import (
     DYNAMICS_CHOICES,
     LEARNED_DYNAMICS,
@@ -25,6 +25,7 @@ from sb3_pip.common.dynamics import (
     make_dynamics,
     unscale_actions,
 )
+from sb3_pip.common.novelty import RNDNovelty, add_intrinsic_reward
 from sb3_pip.common.off_policy import ValueCriticAlgorithm, env_attr
 from sb3_pip.common.value_critic import optimizer_step, td0_critic_step
 from sb3_pip.pip.policies import MlpPolicy, PIPPolicy
@@ -83,6 +84,11 @@ class PIP(ValueCriticAlgorithm):
     :param reward_model: learn a reward model ``r_hat(s, a, s')`` with the critic (``train/reward_loss``) and score plans
         as ``sum_{n<N} gamma^n r_hat_n + gamma^N V(s_N)`` (TD-MPC, LOOP) instead of the sum of ``V``
     :param reward_model_kwargs: keyword arguments of :class:`~sb3_pip.common.reward_model.RewardModel`
+    :param intrinsic_reward: weight ``>= 0`` of an intrinsic reward for exploring: the critic learns each transition's
+        reward plus this times the novelty of its next observation (random network distillation,
+        :class:`~sb3_pip.common.novelty.RNDNovelty`, about 1 on familiar states, at most 5), so the values of unexplored states
+        rise and plans head there; the reward model learns the environment's rewards only. ``0``: off
+    :param intrinsic_reward_kwargs: keyword arguments of :class:`~sb3_pip.common.novelty.RNDNovelty`
     :param action_noise: optional extra noise on the planned actions (exploration comes from the planner)
     :param replay_buffer_class: replay buffer class (``None``: SB3's ``ReplayBuffer``)
     :param replay_buffer_kwargs: its keyword arguments
@@ -131,6 +137,8 @@ class PIP(ValueCriticAlgorithm):
         dynamics_validation_interval: int = 10,
         reward_model: bool = False,
         reward_model_kwargs: dict[str, Any] | None = None,
+        intrinsic_reward: float = 0.0,
+        intrinsic_reward_kwargs: dict[str, Any] | None = None,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -159,6 +167,9 @@ class PIP(ValueCriticAlgorithm):
         self.dynamics_validation_interval = dynamics_validation_interval
         self.reward_model = reward_model
         self.reward_model_kwargs = check_kwargs(reward_model_kwargs, "reward_model_kwargs")
+        self.intrinsic_reward = intrinsic_reward
+        self.intrinsic_reward_kwargs = check_kwargs(intrinsic_reward_kwargs, "intrinsic_reward_kwargs")
+        self.novelty: RNDNovelty | None = None
         self.dynamics_trainer: DynamicsTrainer | None = None
         self._env_id: str | None = getattr(env_attr(self.env, "spec"), "id", None)
         if _init_setup_model:
@@ -194,11 +205,16 @@ class PIP(ValueCriticAlgorithm):
                 f"action_noise must be None or an ActionNoise (e.g. NormalActionNoise), got {self.action_noise!r}: PIP "
                 "explores through its planner; extra noise is optional."
             )
-        if self.reward_model and self.n_steps > 1:
-            raise ValueError(
-                f"reward_model=True learns one-step rewards, but with n_steps={self.n_steps} the replay samples hold "
-                "n-step returns: set n_steps=1."
-            )
+        check_real(self.intrinsic_reward, "intrinsic_reward", 0.0, hint=": e.g. 1.0, or 0 for none")
+        for setting, used in (
+            ("reward_model=True", self.reward_model),
+            (f"intrinsic_reward={self.intrinsic_reward}", self.intrinsic_reward),
+        ):
+            if used and self.n_steps > 1:
+                raise ValueError(
+                    f"{setting} works on one-step transitions, but with n_steps={self.n_steps} the replay samples hold "
+                    "n-step returns: set n_steps=1."
+                )
 
     def _make_dynamics(self) -> nn.Module:
         """The dynamics model (:func:`~sb3_pip.common.dynamics.make_dynamics`); a model file's kind and arguments
@@ -243,6 +259,11 @@ class PIP(ValueCriticAlgorithm):
             self.dynamics_trainer = DynamicsTrainer(dynamics, self.policy.dynamics_optimizer, self.action_space, **settings)
             # load(): files written before the trainer existed hold its counter as `_last_dynamics_update`
             self.dynamics_trainer.last_update = self.__dict__.pop("_last_dynamics_update", 0)
+        if self.intrinsic_reward > 0:
+            obs_dim = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
+            self.novelty = build_with(RNDNovelty, "intrinsic_reward_kwargs", obs_dim, **self.intrinsic_reward_kwargs).to(
+                self.device
+            )
 
     # --- acting ---------------------------------------------------------------------------------------------------
 
@@ -288,9 +309,15 @@ class PIP(ValueCriticAlgorithm):
         for _ in range(gradient_steps):
             self._n_updates += 1
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            # Intrinsic reward: the novelty of s' added to r for the critic, one step of the novelty predictor
+            if self.novelty is not None:
+                with clock.phase("novelty"):
+                    critic_data = add_intrinsic_reward(replay_data, self.novelty, self.intrinsic_reward)
+            else:
+                critic_data = replay_data
             with clock.phase("critic"):
                 # Critic: one TD(0) step on (r + gamma (1 - done) V_target(s') - V(s))^2
-                losses.append(td0_critic_step(critic, target, self.policy.optimizer, replay_data, self.gamma)[0])
+                losses.append(td0_critic_step(critic, target, self.policy.optimizer, critic_data, self.gamma)[0])
                 # Target network: Polyak update every target_update_interval steps (when there is one)
                 self._update_target_network(critic, critic_target)
             # Reward model: one regression step on the same minibatch (actions back in the environment's units)
@@ -336,4 +363,6 @@ class PIP(ValueCriticAlgorithm):
             state_dicts.append("policy.dynamics_optimizer")
         if self.policy.reward_optimizer is not None:
             state_dicts.append("policy.reward_optimizer")
+        if self.novelty is not None:
+            state_dicts += ["novelty", "novelty.optimizer"]
         return state_dicts, ["dynamics_trainer._last_update"] if self.dynamics_trainer is not None else []

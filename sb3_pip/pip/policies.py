@@ -15,7 +15,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_pip.common.checks import check_bool, check_int_arg, check_kwargs, check_layers, check_real
+from sb3_pip.common.checks import build_with, check_bool, check_int_arg, check_kwargs, check_layers, check_real
 from sb3_pip.common.dynamics import is_ensemble, is_trainable, unroll
 from sb3_pip.common.features import RBFFeaturesExtractor
 from sb3_pip.common.planners import BasePlanner, PlanResult, get_planner_class
@@ -46,14 +46,6 @@ def check_policy_arguments(
     else:
         check_real(gamma, "gamma", 0.0, 1.0, hint=": the discount factor, e.g. 0.95")
     check_kwargs(reward_model_kwargs, "reward_model_kwargs")
-
-
-def _build_with(cls: Any, name: str, *args: Any, **kwargs: Any) -> Any:
-    """``cls(*args, **kwargs)``, with a ``ValueError`` naming the argument ``name`` whose keywords ``cls`` refuses."""
-    try:
-        return cls(*args, **kwargs)
-    except TypeError as error:
-        raise ValueError(f"{name} do not fit {cls.__name__}: {error}. Pass only that class's keyword arguments.") from error
 
 
 class PIPPolicy(ValueCriticPolicy):
@@ -211,7 +203,7 @@ class PIPPolicy(ValueCriticPolicy):
         self.reward_optimizer: th.optim.Optimizer | None = None
         planner_kwargs = dict(self.planner_kwargs)
         if self.reward_model:
-            self.reward_net = _build_with(
+            self.reward_net = build_with(
                 RewardModel, "reward_model_kwargs", self.observation_space, self.action_space, **self.reward_model_kwargs
             )
             self.reward_optimizer = self.optimizer_class(
@@ -219,7 +211,7 @@ class PIPPolicy(ValueCriticPolicy):
             )
             planner_kwargs.setdefault("discount", self.gamma)
         bounds = {"action_low": self.action_space.low, "action_high": self.action_space.high}
-        self.planner = _build_with(self.planner_class, "planner_kwargs", **bounds, **planner_kwargs)
+        self.planner = build_with(self.planner_class, "planner_kwargs", **bounds, **planner_kwargs)
         self.eval_planner = self.planner_class(**bounds, **copy.deepcopy(planner_kwargs))
 
     def make_critic(self) -> ValueCritic:

@@ -1,0 +1,127 @@
+"""The intrinsic reward for exploring: random network distillation's novelty, learned by PIP's critic."""
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+from sb3_pip import PIP
+from sb3_pip.common.novelty import RNDNovelty, add_intrinsic_reward
+from tests.algorithms import quick_model
+
+
+def trained_novelty(steps: int = 300, **kwargs) -> tuple[RNDNovelty, th.Tensor]:
+    th.manual_seed(0)
+    novelty = RNDNovelty(3, **kwargs)
+    data = th.randn(2048, 3) * 0.1 + th.tensor([10.0, -5.0, 0.0])  # far from 0: standardising matters
+    for step in range(steps):
+        novelty.update(data[(step * 64) % 2048 :][:64])
+    return novelty, data
+
+
+def test_novelty_is_about_one_on_familiar_data_and_larger_away_from_it():
+    novelty, data = trained_novelty(steps=2000)  # long enough for the error to settle
+    familiar = novelty(data[:256])
+    far = novelty(data[:256] + th.tensor([2.0, 2.0, 2.0]))  # 20 standard deviations away
+    assert familiar.shape == (256,)
+    assert 0.2 < float(familiar.mean()) < 3.0
+    assert float(far.mean()) > 3 * float(familiar.mean())
+    assert float(far.max()) <= novelty.max_novelty
+
+
+def test_the_observation_statistics_are_those_of_the_batches():
+    novelty, data = trained_novelty(steps=32)  # each row seen once
+    th.testing.assert_close(novelty.obs_mean, data.mean(dim=0), rtol=0, atol=1e-4)
+    th.testing.assert_close(novelty.obs_m2 / (novelty.obs_count - 1), data.var(dim=0), rtol=1e-3, atol=1e-6)
+
+
+def test_novelty_is_capped_and_zero_before_any_update():
+    assert float(RNDNovelty(2)(th.ones(4, 2)).abs().max()) == 0.0
+    novelty, data = trained_novelty(max_novelty=0.2)
+    assert float(novelty(data + 100.0).max()) == pytest.approx(0.2)
+
+
+def test_training_lowers_the_error_on_the_data_it_sees():
+    novelty, data = trained_novelty(steps=5)
+    before = float(novelty.errors(data).detach().mean())
+    for step in range(200):
+        novelty.update(data[(step * 64) % 2048 :][:64])
+    assert float(novelty.errors(data).detach().mean()) < 0.5 * before
+
+
+def test_the_state_dict_round_trips():
+    novelty, data = trained_novelty(steps=20)
+    copy = RNDNovelty(**novelty.constructor_kwargs())
+    copy.load_state_dict(novelty.state_dict())
+    th.testing.assert_close(copy(data[:10]), novelty(data[:10]))
+
+
+def test_the_intrinsic_reward_is_the_weighted_novelty_of_the_next_observation():
+    novelty, data = trained_novelty(steps=20)
+    batch = ReplayBufferSamples(
+        observations=data[:8], actions=th.zeros(8, 1), next_observations=data[8:16] + 1.0, dones=th.zeros(8, 1),
+        rewards=th.arange(8.0).reshape(8, 1),
+    )  # fmt: skip
+    expected = novelty(batch.next_observations)
+    out = add_intrinsic_reward(batch, novelty, 0.5)
+    th.testing.assert_close(out.rewards, batch.rewards + 0.5 * expected.reshape(8, 1))
+    th.testing.assert_close(out.observations, batch.observations)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(intrinsic_reward=-1.0), "intrinsic_reward"),
+        (dict(intrinsic_reward=float("nan")), "intrinsic_reward"),
+        (dict(intrinsic_reward="1"), "intrinsic_reward"),
+        (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(width=3)), "intrinsic_reward_kwargs do not fit RNDNovelty"),
+        (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(net_arch=[0])), "intrinsic_reward_kwargs net_arch"),
+        (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(max_novelty=0)), "intrinsic_reward_kwargs max_novelty"),
+        (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs="big"), "intrinsic_reward_kwargs"),
+        (dict(intrinsic_reward=1.0, n_steps=3), "n_steps=3"),
+    ],
+)
+def test_bad_intrinsic_reward_settings_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        quick_model(PIP, **kwargs)
+
+
+def test_off_by_default_and_nothing_changes():
+    model = quick_model(PIP)
+    assert model.intrinsic_reward == 0.0 and model.novelty is None
+
+
+def test_pip_learns_with_it_the_critic_sees_the_bonus_and_save_load_keeps_it(tmp_path):
+    model = quick_model(PIP, intrinsic_reward=2.0)
+    model.learn(60)
+    assert model.novelty is not None and float(model.novelty.obs_count) > 0
+    assert "novelty" in model.phase_clock.seconds
+    obs = th.as_tensor(np.random.default_rng(0).random((5, 2), dtype=np.float32))
+    model.save(tmp_path / "m")
+    loaded = PIP.load(tmp_path / "m", env=model.get_env())
+    assert loaded.intrinsic_reward == 2.0
+    th.testing.assert_close(loaded.novelty(obs), model.novelty(obs))
+    th.testing.assert_close(loaded.novelty.error_scale, model.novelty.error_scale)
+    loaded.learn(20, reset_num_timesteps=False)  # the predictor's optimizer was restored too
+    assert all(th.isfinite(p).all() for p in loaded.policy.parameters())
+
+
+def test_the_critic_learns_the_bonus(monkeypatch):
+    """With a zero environment reward the critic's targets are the intrinsic rewards alone."""
+    seen = []
+    import sb3_pip.pip.pip as pip_module
+
+    original = pip_module.td0_critic_step
+
+    def spy(critic, target, optimizer, replay_data, gamma):
+        seen.append(replay_data.rewards.clone())
+        return original(critic, target, optimizer, replay_data, gamma)
+
+    monkeypatch.setattr(pip_module, "td0_critic_step", spy)
+    model = quick_model(PIP, intrinsic_reward=3.0)
+    model.learn(45)
+    assert seen, "the critic was trained"
+    # the grid world pays 0 off the goal: every reward the critic saw is the bonus, >= 0 and some > 0
+    rewards = th.cat(seen)
+    assert bool((rewards >= 0).all()) and float(rewards.max()) > 0
+    assert float(rewards.max()) <= 3.0 * model.novelty.max_novelty + 1.0
