@@ -8,6 +8,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
+from sb3_pip import PIP
 from tests.algorithms import ALGOS, GRID, PENDULUM, POLICIES, observations, quick_model
 
 DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.gpu)]
@@ -88,6 +89,28 @@ def test_save_load_policy(tmp_path, model_class, env_id):
     actions, _ = policy.predict(obs, deterministic=True)
     np.testing.assert_allclose(actions, expected, rtol=0, atol=1e-6)
     assert_same_tensors(model.policy, policy)
+
+
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_a_policy_subclass_saves_its_own_arguments_with_nothing_to_list(tmp_path, model_class):
+    base = POLICIES[model_class]
+    model = quick_model(model_class, GRID)
+    extra = {"dynamics_model": model.policy.dynamics} if model_class is PIP else {}
+
+    class Scaled(base):  # type: ignore[valid-type, misc]
+        def __init__(self, *args, scale: float = 1.0, **kwargs):
+            self.scale = scale
+            super().__init__(*args, **kwargs)
+
+    class Forgetful(base):  # type: ignore[valid-type, misc]
+        def __init__(self, observation_space, action_space, lr_schedule, width: int = 3):
+            super().__init__(observation_space, action_space, lr_schedule, **extra)
+
+    scaled = Scaled(model.observation_space, model.action_space, model.lr_schedule, scale=2.5, **extra)
+    assert scaled._get_constructor_parameters()["scale"] == 2.5
+    forgetful = Forgetful(model.observation_space, model.action_space, model.lr_schedule)
+    with pytest.raises(AttributeError, match="takes `width` but keeps no attribute `width`"):
+        forgetful.save(tmp_path / "policy.pkl")
 
 
 @pytest.mark.parametrize("model_class", ALGOS)

@@ -128,11 +128,6 @@ class CACLAPolicy(ValueCriticPolicy):
         """A new state-value critic with its own features extractor."""
         return make_value_critic(self, self.critic_net_arch, self.activation_fn)
 
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(actor_lr_schedule=self._dummy_schedule, actor_activation_fn=self.actor_activation_fn)
-        return data
-
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
 

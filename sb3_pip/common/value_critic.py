@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 from typing import Any, ClassVar
@@ -146,6 +147,10 @@ def optimizer_step(optimizer: th.optim.Optimizer, loss: th.Tensor, name: str = "
     return value
 
 
+#: the kinds of parameter that a constructor call can pass by name
+_NAMED = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+
+
 class ValueCriticPolicy(BasePolicy):
     """
     Base of the PIP and CACLA policies: 1-D ``Box`` spaces (:meth:`check_spaces`), and a state-value
@@ -236,18 +241,41 @@ class ValueCriticPolicy(BasePolicy):
         base_save = super().save
         write_atomically(path, base_save, what="the policy")
 
-    #: constructor arguments saved with the policy (``policy.save``), each kept in the attribute of the same name
-    saved_arguments: ClassVar[tuple[str, ...]] = (
-        "net_arch",
-        "activation_fn",
-        "features_extractor_class",
-        "features_extractor_kwargs",
-        "optimizer_class",
-        "optimizer_kwargs",
-    )
+    #: constructor arguments a policy file does not keep: SB3's ``BasePolicy`` saves the spaces and
+    #: ``normalize_images`` itself, and ``squash_output`` is set by the subclass, not passed to it
+    unsaved_arguments: ClassVar[tuple[str, ...]] = ("observation_space", "action_space", "normalize_images", "squash_output")
+    #: constructor arguments kept in an attribute of another name (``{argument: attribute}``)
+    argument_attributes: ClassVar[dict[str, str]] = {}
+
+    @classmethod
+    def _constructor_argument_names(cls) -> list[str]:
+        """The named arguments of ``__init__``, and those of the parent's where it passes ``**kwargs`` on."""
+        names: list[str] = []
+        for klass in cls.__mro__:
+            if "__init__" not in vars(klass):
+                continue
+            parameters = inspect.signature(klass.__init__).parameters.values()
+            names += [p.name for p in parameters if p.kind in _NAMED and p.name != "self" and p.name not in names]
+            if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+                break
+        return names
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
+        """Every argument of the class's ``__init__`` but :attr:`unsaved_arguments`, from the attribute of its name
+        (or :attr:`argument_attributes`); learning-rate schedules (``*lr_schedule``) as SB3's dummy, since the policy
+        alone loads without them. A subclass that adds an argument is saved with it, with nothing else to list."""
         data = super()._get_constructor_parameters()
-        data.update({name: getattr(self, name) for name in self.saved_arguments})
-        data.update(lr_schedule=self._dummy_schedule)  # not needed to load the policy alone
+        for name in self._constructor_argument_names():
+            if name in self.unsaved_arguments:
+                continue
+            if name.endswith("lr_schedule"):
+                data[name] = self._dummy_schedule
+                continue
+            attribute = self.argument_attributes.get(name, name)
+            if not hasattr(self, attribute):
+                raise AttributeError(
+                    f"{type(self).__name__} takes `{name}` but keeps no attribute `{attribute}` to save it from: store "
+                    "it under that name, map it in `argument_attributes`, or list it in `unsaved_arguments`."
+                )
+            data[name] = getattr(self, attribute)
         return data

@@ -229,24 +229,7 @@ class PIPPolicy(ValueCriticPolicy):
         """Whether the dynamics model returns one prediction per member, ``(n_members, batch, obs_dim)``."""
         return is_ensemble(self.dynamics)
 
-    saved_arguments: ClassVar[tuple[str, ...]] = (
-        *ValueCriticPolicy.saved_arguments,
-        "planner_class",
-        "planner_kwargs",
-        "dynamics_learning_rate",
-        "planner_seed",
-        "ensemble_aggregation",
-        "disagreement_penalty",
-        "reward_model",
-        "reward_model_kwargs",
-        "gamma",
-        "exploration_bonus",
-    )
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(dynamics_model=self.dynamics)
-        return data
+    argument_attributes: ClassVar[dict[str, str]] = {"dynamics_model": "dynamics"}
 
     # --- planning -------------------------------------------------------------------------------------------------
 
