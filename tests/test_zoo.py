@@ -266,7 +266,7 @@ def test_bundled_configs_are_shipped_and_numeric():
     for algo in BUNDLED_CONFIGS:
         assert config_path(algo) == REPO / "zoo_configs" / f"{algo}.yml"  # editable install: the repository's files
         config = yaml.safe_load(config_path(algo).read_text())
-        assert set(config) == {GRID, PENDULUM}
+        assert set(config) == ({GRID, PENDULUM, "MountainCarContinuous-v0"} if algo == "pip" else {GRID, PENDULUM})
         for hyperparams in config.values():
             for key, value in hyperparams.items():
                 if key not in ("policy", "policy_kwargs", "noise_type", "dynamics_model", "train_freq", "reward_model"):
@@ -319,6 +319,8 @@ def test_measured_pip_configuration():
     assert grid["dynamics_train_freq"] == 0  # frozen after pretraining, as in the paper (the default learns online)
     assert pendulum["policy_kwargs"]["net_arch"] == [256, 256]
     assert pendulum["policy_kwargs"]["planner_kwargs"] == TABLE_I[PENDULUM]["pso"]
+    mountain_car = _config("pip", "MountainCarContinuous-v0")  # PIP's defaults and an intrinsic reward
+    assert mountain_car == {"n_timesteps": 20000, "policy": "MlpPolicy", "intrinsic_reward": 1.0}
 
 
 def test_pip_sampler_and_converter():

@@ -1,5 +1,6 @@
 # PIP (Planning-Integrated Policy) on the sparse-reward environments, with sb3-pip's settings, chosen with
-# benchmarks/sample_efficiency.py (the measurements are in docs/results.md). The paper's Table I is `pip_paper.yml`.
+# benchmarks/sample_efficiency.py and, for MountainCarContinuous-v0, benchmarks/exploration.py (the measurements are
+# in docs/results.md). The paper's Table I is `pip_paper.yml`.
 # Used by `sb3-pip train --algo pip` unless -conf/--conf-file is given; override single values with
 # `--hyperparams key:value` (rl-zoo replaces a whole `policy_kwargs`, so repeat all of it when changing it).
 # `policy_kwargs` is a Python expression; `sb3-pip train` evaluates it with sb3-pip's names (RBFFeaturesExtractor,
@@ -52,3 +53,12 @@ SparsePendulum-v0:
   # frozen model is poor exactly where the swing-up must balance (docs/results.md)
   dynamics_train_freq: 100
   dynamics_gradient_steps: 100
+
+MountainCarContinuous-v0:
+  n_timesteps: 20000
+  policy: MlpPolicy
+  # PIP's defaults plus an intrinsic reward. The flag (+100) lies far beyond where random actions take the car; until
+  # it is found the critic knows only the action cost, so plans that hold the car still score best and it may never be
+  # found. With intrinsic_reward the critic also learns the novelty of each next state (random network distillation),
+  # so plans that swing the car further than before score higher (benchmarks/exploration.py; docs/results.md)
+  intrinsic_reward: 1.0
