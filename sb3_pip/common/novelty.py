@@ -77,11 +77,16 @@ class RNDNovelty(nn.Module):
         return (self.predictor(x) - self.target(x)).pow(2).mean(dim=-1)
 
     @th.no_grad()
+    def _novelty(self, errors: th.Tensor) -> th.Tensor:
+        """Errors divided by the running error scale, capped at ``max_novelty`` (0 before any :meth:`update`)."""
+        if self.error_scale <= 0:
+            return th.zeros_like(errors)
+        return (errors / self.error_scale).clamp_max(self.max_novelty)
+
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """Novelty of each observation ``(*batch, obs_dim)``: ``(*batch,)`` (0 before any :meth:`update`)."""
-        if self.error_scale <= 0:
-            return th.zeros(obs.shape[:-1], device=obs.device)
-        return (self.errors(obs) / self.error_scale).clamp_max(self.max_novelty)
+        with th.no_grad():
+            return self._novelty(self.errors(obs))
 
     @th.no_grad()
     def _update_statistics(self, obs: th.Tensor, batch_error: float) -> None:
@@ -103,10 +108,7 @@ class RNDNovelty(nn.Module):
         """
         obs = obs.float().reshape(-1, obs.shape[-1])
         errors = self.errors(obs)
-        with th.no_grad():  # what forward() gives before this batch
-            novelty = (
-                th.zeros_like(errors) if self.error_scale <= 0 else (errors / self.error_scale).clamp_max(self.max_novelty)
-            )
+        novelty = self._novelty(errors)  # what forward() gives before this batch
         self._update_statistics(obs, float(errors.detach().mean()))
         optimizer_step(self.optimizer, errors.mean(), "RND predictor's loss")
         return novelty
