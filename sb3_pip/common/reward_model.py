@@ -7,11 +7,9 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_pip.common.checks import check_activation, check_layers
 from sb3_pip.common.dynamics.base import BoxModule
 
 
@@ -44,14 +42,13 @@ class RewardModel(BoxModule):
         activation_fn: type[nn.Module] = nn.ReLU,
     ) -> None:
         super().__init__(observation_space, action_space)
-        self.net_arch = check_layers(net_arch, "reward_model_kwargs net_arch")
-        self.activation_fn = check_activation(activation_fn, "reward_model_kwargs activation_fn")
+        self.set_hidden_layers(net_arch, activation_fn, "reward_model_kwargs")
         for name, space in (("obs", observation_space), ("act", action_space)):
             center, half = _box_scaling(space)
             # rebuilt from the spaces, so not part of the state dict
             self.register_buffer(f"{name}_center", center, persistent=False)
             self.register_buffer(f"{name}_half", half, persistent=False)
-        self.net = nn.Sequential(*create_mlp(2 * self.obs_dim + self.act_dim, 1, self.net_arch, activation_fn))
+        self.net = self.make_mlp(2 * self.obs_dim + self.act_dim, 1)
 
     def forward(self, obs: th.Tensor, action: th.Tensor, next_obs: th.Tensor) -> th.Tensor:
         """Predicted rewards for inputs of any common leading shape ``(*batch, dim)``: ``(*batch,)``."""

@@ -49,7 +49,10 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
+
+from sb3_pip.common.checks import check_activation, check_layers
 
 #: a batched transition function ``(obs, action) -> next_obs`` on torch tensors
 Transition = Callable[[th.Tensor, th.Tensor], th.Tensor]
@@ -211,6 +214,20 @@ class BoxModule(nn.Module):
         self.action_space = action_space
         self.obs_dim = int(np.prod(observation_space.shape))
         self.act_dim = int(np.prod(action_space.shape))
+
+    def set_hidden_layers(self, net_arch: Any, activation_fn: Any, kwargs_name: str = "") -> None:
+        """
+        Check and keep the hidden layers of the module's network(s) as ``net_arch`` and ``activation_fn``, with a
+        ``ValueError`` naming the argument (``kwargs_name``: the keyword dict it was passed in, e.g.
+        ``"reward_model_kwargs"``).
+        """
+        prefix = f"{kwargs_name} " if kwargs_name else ""
+        self.net_arch = check_layers(net_arch, f"{prefix}net_arch")
+        self.activation_fn = check_activation(activation_fn, f"{prefix}activation_fn")
+
+    def make_mlp(self, in_dim: int, out_dim: int) -> nn.Sequential:
+        """An MLP ``in_dim -> net_arch -> out_dim`` with ``activation_fn`` between layers (SB3's ``create_mlp``)."""
+        return nn.Sequential(*create_mlp(in_dim, out_dim, self.net_arch, self.activation_fn))
 
     def constructor_kwargs(self) -> dict[str, Any]:
         """The keyword arguments of the constructor that built this module (subclasses add their own)."""

@@ -11,7 +11,6 @@ import torch as th
 from gymnasium import spaces
 from torch import nn
 
-from sb3_pip.common.checks import check_activation, check_layers
 from sb3_pip.common.dynamics.delta import DeltaDynamics
 
 
@@ -55,8 +54,7 @@ class EnsembleDynamics(DeltaDynamics):
             raise ValueError(f"n_members must be an int >= 1, got {n_members!r}: e.g. dynamics_kwargs=dict(n_members=5).")
         super().__init__(observation_space, action_space, clip_to_observation_space, angle_pairs)
         self._n_members = int(n_members)
-        self.net_arch = check_layers(net_arch, "net_arch")
-        self.activation_fn = check_activation(activation_fn, "activation_fn")
+        self.set_hidden_layers(net_arch, activation_fn)
         sizes = [self.obs_dim + self.act_dim, *self.net_arch, self.obs_dim]
         self.weights = nn.ParameterList(nn.Parameter(th.empty(self._n_members, i, o)) for i, o in itertools.pairwise(sizes))
         self.biases = nn.ParameterList(nn.Parameter(th.empty(self._n_members, 1, o)) for o in sizes[1:])

@@ -7,10 +7,8 @@ from typing import Any, ClassVar
 
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 
-from sb3_pip.common.checks import check_activation, check_layers
 from sb3_pip.common.dynamics.delta import DeltaDynamics
 
 
@@ -43,9 +41,8 @@ class LearnedDynamics(DeltaDynamics):
         angle_pairs: Sequence[Sequence[int]] = (),
     ) -> None:
         super().__init__(observation_space, action_space, clip_to_observation_space, angle_pairs)
-        self.net_arch = check_layers(net_arch, "net_arch")
-        self.activation_fn = check_activation(activation_fn, "activation_fn")
-        self.net = nn.Sequential(*create_mlp(self.obs_dim + self.act_dim, self.obs_dim, self.net_arch, activation_fn))
+        self.set_hidden_layers(net_arch, activation_fn)
+        self.net = self.make_mlp(self.obs_dim + self.act_dim, self.obs_dim)
 
     def _net_forward(self, x: th.Tensor) -> th.Tensor:
         return self.net(x)
