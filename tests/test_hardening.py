@@ -592,7 +592,8 @@ BAD_ARGUMENTS = [
     (PIP, dict(reward_model="yes"), "reward_model"),
     (PIP, dict(reward_model_kwargs="big"), "reward_model_kwargs"),
     (PIP, dict(reward_model=True, reward_model_kwargs=dict(width=3)), "reward_model_kwargs do not fit RewardModel"),
-    (PIP, dict(reward_model=True, reward_model_kwargs=dict(net_arch=[0])), "net_arch"),
+    (PIP, dict(reward_model=True, reward_model_kwargs=dict(net_arch=[0])), "reward_model_kwargs net_arch"),
+    (PIP, dict(reward_model=True, reward_model_kwargs=dict(activation_fn=th.nn.Tanh())), "reward_model_kwargs activation_fn"),
     (PIP, dict(action_noise=0.1), "action_noise"),
     (PIP, dict(learning_starts="many"), "learning_starts"),
     (PIP, dict(policy_kwargs=dict(net_arch=[32, -1])), "net_arch"),
@@ -606,6 +607,7 @@ BAD_ARGUMENTS = [
     (PIP, dict(dynamics_model="learned", learning_starts=10, dynamics_kwargs=dict(activation_fn="relu")), "activation_fn"),
     (PIP, dict(dynamics_model="learned", learning_starts=10, dynamics_kwargs=dict(clip_to_observation_space=2)), "clip_to"),
     (PIP, dict(dynamics_model="ensemble", learning_starts=10, dynamics_kwargs=dict(n_members=0)), "n_members"),
+    (PIP, dict(dynamics_model="ensemble", learning_starts=10, dynamics_kwargs=dict(net_arch=(8, 1.5))), "net_arch"),
     (PIP, dict(dynamics_model="learned", learning_starts=10, dynamics_kwargs=dict(angle_pairs=((0, 5),))), "angle_pairs"),
     (PIP, dict(dynamics_model=3), "dynamics_model"),
     # CACLA and its policy
