@@ -82,7 +82,7 @@ def run(config: dict) -> dict:
     eval_env.reset(seed=10_000 + config["seed"])
     returns, _ = evaluate_policy(model, eval_env, n_eval_episodes=config["eval_episodes"], return_episode_rewards=True)
     record = {
-        **config,
+        **{key: value for key, value in config.items() if key != "file"},  # where it is written is not a setting
         "first_reward_episode": callback.first_episode,
         "first_reward_step": callback.first_step,
         "rewarded_episodes": len(callback.rewarded),
