@@ -23,6 +23,7 @@ from sb3_pip.common.dynamics import (
     LEARNED_DYNAMICS,
     DynamicsTrainer,
     EnsembleDynamics,
+    FitSchedule,
     LearnedDynamics,
     PerfectDynamics,
     check_dynamics_module,
@@ -569,7 +570,7 @@ def test_trainer_on_its_own(tmp_path):
     model = LearnedDynamics(GRID_OBS, GRID_ACT, net_arch=[32])
     obs, action, next_obs = toy_transitions()
     trainer = DynamicsTrainer(model, epochs=30, batch_size=64)  # Adam with the default learning rate
-    _, val_idx = held_out_split(len(obs), trainer.validation_fraction)
+    _, val_idx = held_out_split(len(obs), trainer.schedule.validation_fraction)
 
     def held_out_error() -> float:  # in observation units
         with th.no_grad():
@@ -601,6 +602,11 @@ def test_trainer_on_its_own(tmp_path):
     assert online.train_online(buffer, 190)["n_steps"] >= 1 and online.last_update == 190  # three updates were due
     with pytest.raises(ValueError, match="patience"):
         DynamicsTrainer(model, patience=0)
+    with pytest.raises(ValueError, match=r"setting\(s\) epoch: the settings are epochs, batch_size"):
+        DynamicsTrainer(model, epoch=3)  # a typo is named, with the settings there are
+    assert DynamicsTrainer(model, epochs=3).schedule == FitSchedule(epochs=3)
+    with pytest.raises(ValueError, match="dynamics_batch_size"):
+        FitSchedule.checked(prefix="dynamics_", batch_size=0)
     with pytest.raises(ValueError, match="action_space"):
         DynamicsTrainer(model).pretrain(buffer, 100)
 

@@ -22,6 +22,7 @@ from sb3_pip.common.dynamics import (
     LEARNED_DYNAMICS,
     DeltaDynamics,
     DynamicsTrainer,
+    FitSchedule,
     make_dynamics,
     unscale_actions,
 )
@@ -188,7 +189,7 @@ class PIP(ValueCriticAlgorithm):
 
     def _dynamics_settings(self) -> dict[str, Any]:
         """The settings of the :class:`~sb3_pip.common.dynamics.DynamicsTrainer` (the ``dynamics_*`` arguments)."""
-        return {name: getattr(self, f"dynamics_{name}") for name in DynamicsTrainer.SETTINGS}
+        return {name: getattr(self, f"dynamics_{name}") for name in FitSchedule.names()}
 
     def _check_arguments(self) -> None:
         self._check_critic_arguments()
@@ -197,7 +198,7 @@ class PIP(ValueCriticAlgorithm):
                 "optimize_memory_usage=True does not keep next observations at episode ends, which the learned "
                 "dynamics model is fitted on: set optimize_memory_usage=False."
             )
-        DynamicsTrainer.check_settings(prefix="dynamics_", **self._dynamics_settings())
+        FitSchedule.checked(prefix="dynamics_", **self._dynamics_settings())
         check_real(self.dynamics_learning_rate, "dynamics_learning_rate", 0.0, low_open=True, hint=": e.g. 1e-3")
         check_bool(self.reward_model, "reward_model")
         if self.action_noise is not None and not isinstance(self.action_noise, ActionNoise):

@@ -38,7 +38,7 @@ from sb3_pip.common.dynamics.registry import (
     load_dynamics,
     make_dynamics,
 )
-from sb3_pip.common.dynamics.trainer import DynamicsTrainer, held_out_split, replay_transitions, unscale_actions
+from sb3_pip.common.dynamics.trainer import DynamicsTrainer, FitSchedule, held_out_split, replay_transitions, unscale_actions
 
 __all__ = [
     "DYNAMICS_CHOICES",
@@ -50,6 +50,7 @@ __all__ = [
     "DeltaDynamics",
     "DynamicsTrainer",
     "EnsembleDynamics",
+    "FitSchedule",
     "LearnedDynamics",
     "PerfectDynamics",
     "Transition",

@@ -7,6 +7,7 @@ and feeds it from an SB3 replay buffer on PIP's schedule.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields
 from typing import Any
 
 import torch as th
@@ -90,6 +91,68 @@ def _check_finite_loss(value: float, fit: str) -> None:
         )
 
 
+def check_fit_settings(prefix: str = "", **settings: Any) -> None:
+    """
+    Check fit settings by name (the fields of :class:`FitSchedule`, or ``max_steps``); each error names one as
+    ``prefix + name``.
+
+    :raises ValueError: for a setting out of its range
+    """
+    for name, value in settings.items():
+        if name == "validation_fraction":
+            check_real(value, f"{prefix}{name}", 0.0, 1.0, high_open=True, hint=": the share held out, e.g. 0.1")
+        elif name == "train_freq":
+            check_int_arg(value, f"{prefix}{name}", 0, ": environment steps between online updates, 0: frozen")
+        else:
+            check_int_arg(value, f"{prefix}{name}", 1)
+
+
+@dataclass(frozen=True)
+class FitSchedule:
+    """
+    How a :class:`DynamicsTrainer` fits its model. PIP's ``dynamics_*`` arguments are these fields with a
+    ``dynamics_`` prefix.
+
+    :param epochs: passes over the training split in :meth:`DynamicsTrainer.fit`, >= 1
+    :param batch_size: minibatch size, >= 1
+    :param validation_fraction: share of the transitions held out (:func:`held_out_split`), in ``[0, 1)``
+    :param train_freq: environment steps between two online updates (``0``: none, the model stays as pretrained)
+    :param gradient_steps: most gradient steps of an online update, per update due, >= 1
+    :param patience: an online update stops after this many validation checks without improvement, >= 1
+    :param validation_interval: gradient steps between two validation checks of an online update, >= 1
+    """
+
+    epochs: int = 50
+    batch_size: int = 256
+    validation_fraction: float = 0.1
+    train_freq: int = 0
+    gradient_steps: int = 1
+    patience: int = 5
+    validation_interval: int = 10
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The settings' names, in order."""
+        return tuple(field.name for field in fields(cls))
+
+    @classmethod
+    def checked(cls, prefix: str = "", **settings: Any) -> FitSchedule:
+        """
+        A schedule from settings by name (the others keep their defaults), each checked; errors name a setting as
+        ``prefix + name``.
+
+        :raises ValueError: for an unknown setting or one out of its range
+        """
+        unknown = sorted(set(settings) - set(cls.names()))
+        if unknown:
+            raise ValueError(
+                f"Unknown dynamics fit setting(s) {', '.join(prefix + name for name in unknown)}: the settings are "
+                f"{', '.join(prefix + name for name in cls.names())}."
+            )
+        check_fit_settings(prefix, **settings)
+        return cls(**settings)
+
+
 class DynamicsTrainer:
     """
     Fits a trainable dynamics model: :meth:`fit` for a fixed number of epochs over a data set (the pretraining),
@@ -105,69 +168,27 @@ class DynamicsTrainer:
     :param optimizer: optimizer over the model's parameters (``None``: Adam with ``learning_rate``)
     :param action_space: the environment's action space, to unscale replay-buffer actions (:meth:`pretrain`,
         :meth:`train_online`)
-    :param epochs: passes over the training split in :meth:`fit`, >= 1
-    :param batch_size: minibatch size, >= 1
-    :param validation_fraction: share of the transitions held out (:func:`held_out_split`), in ``[0, 1)``
-    :param train_freq: environment steps between two online updates (``0``: none, the model stays as pretrained)
-    :param gradient_steps: most gradient steps of an online update, per update due, >= 1
-    :param patience: an online update stops after this many validation checks without improvement, >= 1
-    :param validation_interval: gradient steps between two validation checks of an online update, >= 1
     :param learning_rate: learning rate of the Adam optimizer made when ``optimizer`` is ``None``
+    :param settings: the :class:`FitSchedule` by keyword (``epochs``, ``batch_size``, ``validation_fraction``,
+        ``train_freq``, ``gradient_steps``, ``patience``, ``validation_interval``), checked; kept as :attr:`schedule`
     """
-
-    #: the settings of :meth:`check_settings`, as PIP names them without its ``dynamics_`` prefix (the constructor's
-    #: arguments of these names are checked and stored as attributes of the same names)
-    SETTINGS = (
-        "epochs",
-        "batch_size",
-        "validation_fraction",
-        "train_freq",
-        "gradient_steps",
-        "patience",
-        "validation_interval",
-    )
 
     def __init__(
         self,
         model: nn.Module,
         optimizer: th.optim.Optimizer | None = None,
         action_space: spaces.Box | None = None,
-        epochs: int = 50,
-        batch_size: int = 256,
-        validation_fraction: float = 0.1,
-        train_freq: int = 0,
-        gradient_steps: int = 1,
-        patience: int = 5,
-        validation_interval: int = 10,
         learning_rate: float = 1e-3,
+        **settings: Any,
     ) -> None:
-        arguments = locals()
-        settings = {name: arguments[name] for name in self.SETTINGS}
-        self.check_settings(**settings)
+        self.schedule = FitSchedule.checked(**settings)
         self.model = model
         if optimizer is None:
             check_real(learning_rate, "learning_rate", 0.0, low_open=True, hint=": e.g. 1e-3")
         self.optimizer = th.optim.Adam(model.parameters(), lr=learning_rate) if optimizer is None else optimizer
         self.action_space = action_space
-        for name, value in settings.items():  # self.epochs, self.batch_size ...
-            setattr(self, name, value)
         # Environment steps at the last fit: a tensor, so that an algorithm saves it among its PyTorch variables.
         self._last_update = th.zeros((), dtype=th.long)
-
-    @staticmethod
-    def check_settings(prefix: str = "", **settings: Any) -> None:
-        """
-        Check the settings given (those of ``SETTINGS``, or ``max_steps``); each error names one as ``prefix + name``.
-
-        :raises ValueError: for a setting out of its range
-        """
-        for name, value in settings.items():
-            if name == "validation_fraction":
-                check_real(value, f"{prefix}{name}", 0.0, 1.0, high_open=True, hint=": the share held out, e.g. 0.1")
-            elif name == "train_freq":
-                check_int_arg(value, f"{prefix}{name}", 0, ": environment steps between online updates, 0: frozen")
-            else:
-                check_int_arg(value, f"{prefix}{name}", 1)
 
     @property
     def last_update(self) -> int:
@@ -201,17 +222,17 @@ class DynamicsTrainer:
         if n < 2:
             raise ValueError(f"Cannot fit the dynamics model on {n} transition(s): collect more (raise learning_starts).")
         check_finite_transitions(obs, action, next_obs)
-        train_idx, val_idx = held_out_split(n, self.validation_fraction, obs.device)
+        train_idx, val_idx = held_out_split(n, self.schedule.validation_fraction, obs.device)
         self.model.set_normalizer(obs[train_idx], action[train_idx], next_obs[train_idx])
         sets = self.training_sets(train_idx, generator)
         self.model.train()
         train_loss = float("nan")
-        for _ in range(self.epochs):
+        for _ in range(self.schedule.epochs):
             shuffle = th.stack([th.randperm(sets.shape[1], generator=generator, device="cpu") for _ in range(len(sets))])
             order = th.gather(sets, 1, shuffle.to(sets.device))
             total, count = 0.0, 0
-            for start in range(0, order.shape[1], self.batch_size):
-                batch = order[:, start : start + self.batch_size]
+            for start in range(0, order.shape[1], self.schedule.batch_size):
+                batch = order[:, start : start + self.schedule.batch_size]
                 loss = self._step(self._select(obs, batch), self._select(action, batch), self._select(next_obs, batch))
                 value = loss.item()
                 _check_finite_loss(value, "the first fit")
@@ -250,9 +271,9 @@ class DynamicsTrainer:
             "n_steps": steps taken, "stopped_early": bool, "val_history": validation loss (mean over members) at each
             check, the first one before training}``
         """
-        self.check_settings(max_steps=max_steps)
+        check_fit_settings(max_steps=max_steps)
         check_finite_transitions(obs, action, next_obs)
-        train_idx, val_idx = held_out_split(len(obs), self.validation_fraction, obs.device)
+        train_idx, val_idx = held_out_split(len(obs), self.schedule.validation_fraction, obs.device)
         if len(train_idx) == 0:
             raise ValueError(f"Cannot fit the dynamics model on {len(obs)} transition(s): collect more.")
         sets = self.training_sets(train_idx, generator)
@@ -270,11 +291,11 @@ class DynamicsTrainer:
         steps, stopped = 0, False
         self.model.train()
         while steps < max_steps:
-            draws = th.randint(sets.shape[1], (len(sets), self.batch_size), generator=generator, device="cpu")
+            draws = th.randint(sets.shape[1], (len(sets), self.schedule.batch_size), generator=generator, device="cpu")
             batch = th.gather(sets, 1, draws.to(sets.device))
             losses.append(self._step(self._select(obs, batch), self._select(action, batch), self._select(next_obs, batch)))
             steps += 1
-            if has_val and (steps % self.validation_interval == 0 or steps == max_steps):
+            if has_val and (steps % self.schedule.validation_interval == 0 or steps == max_steps):
                 current = self.validation_member_losses(*val)
                 history.append(current.mean().item())
                 improved = current < best
@@ -282,7 +303,7 @@ class DynamicsTrainer:
                 since = th.where(improved, th.zeros_like(since), since + 1)
                 for saved, param in zip(snapshot, params, strict=True):
                     saved.copy_(th.where(self._member_mask(improved, param), param.detach(), saved))
-                if bool((since >= self.patience).all()):
+                if bool((since >= self.schedule.patience).all()):
                     stopped = steps < max_steps
                     break
         if has_val:
@@ -396,7 +417,8 @@ class DynamicsTrainer:
     def update_due(self, num_timesteps: int) -> bool:
         """Whether an online update is due: ``train_freq > 0``, the model is fitted and ``train_freq`` environment
         steps have passed since the last fit."""
-        return self.train_freq > 0 and bool(self.model.fitted) and num_timesteps - self.last_update >= self.train_freq
+        train_freq = self.schedule.train_freq
+        return train_freq > 0 and bool(self.model.fitted) and num_timesteps - self.last_update >= train_freq
 
     def train_online(
         self, replay_buffer: ReplayBuffer, num_timesteps: int, logger: Logger | None = None
@@ -412,10 +434,10 @@ class DynamicsTrainer:
         """
         if not self.update_due(num_timesteps):
             return None
-        n_due = (num_timesteps - self.last_update) // self.train_freq
-        self.last_update += n_due * self.train_freq
+        n_due = (num_timesteps - self.last_update) // self.schedule.train_freq
+        self.last_update += n_due * self.schedule.train_freq
         obs, actions, next_obs = self.replay_transitions(replay_buffer)
-        result = self.fit_early_stopping(obs, actions, next_obs, max_steps=n_due * self.gradient_steps)
+        result = self.fit_early_stopping(obs, actions, next_obs, max_steps=n_due * self.schedule.gradient_steps)
         if logger is not None:
             logger.record("train/dynamics_loss", result["loss"])
             logger.record("train/dynamics_val_loss", result["val_loss"])
