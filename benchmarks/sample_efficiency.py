@@ -71,7 +71,7 @@ from sb3_pip.experiments.arguments import (
 )
 from sb3_pip.experiments.plots import finish_axes, new_figure, plot_groups, save_figure
 from sb3_pip.experiments.records import group
-from sb3_pip.experiments.stats import final_mean, first_reaching, moving_average
+from sb3_pip.experiments.stats import final_mean, first_reaching, first_return_reaching
 from sb3_pip.experiments.tables import format_value, markdown_table
 
 ENVS = ("SparsePendulum-v0", "ContinuousGridWorld-v0")
@@ -128,12 +128,6 @@ def run_spec(args: argparse.Namespace, algo: str, env_id: str, seed: int, episod
         algo, env_id, seed, episodes, args.eval_every, args.eval_episodes, algo_config(algo, pip_net_arch, pip_kwargs),
         run_file(args.out, algo, env_id, seed), device=args.device, settings=settings,
     )  # fmt: skip
-
-
-def first_return_reaching(returns: list[float], target: float, window: int) -> int | None:
-    """The first episode count ``e >= window`` whose last ``window`` training returns average at least ``target``."""
-    averages = moving_average(returns, window)[window - 1 :]
-    return first_reaching(np.arange(window, len(returns) + 1), averages, target - 1e-9)
 
 
 def _spread(values: list[int | None]) -> dict[str, Any]:

@@ -37,7 +37,8 @@ two DeepMind Control tasks (``--seeds N`` sets N for every run).
 Published anchors: TD-MPC2 and SAC on the two DeepMind Control tasks (docs/data/task_suite/anchors_dmc_published.csv,
 copied from the results files of the TD-MPC2 repository), whose ``step`` counts agent steps of the action-repeat-2
 environment, as this suite does: 100k steps are 200 episodes. They appear as reference rows in ``summary.md`` and as
-dashed lines in the figures. The targets of PIP (:data:`TARGETS`) are checked in ``summary.md``.
+dashed lines in the figures. The targets of PIP (:data:`TARGETS` in steps, :data:`EPISODE_TARGETS` in episodes on
+the paper's two tasks) are checked in ``summary.md``.
 
 Resumable: each run writes ``<algo>__<task>__seed<k>.json`` into ``--out`` when it finishes; a run whose file exists
 with the same settings is not rerun (``--force`` reruns it), one with other settings is rerun. ``--plot-only`` trains
@@ -71,7 +72,7 @@ from sb3_pip.experiments import AlgoConfig, RunResult, RunSpec, report, reuse_or
 from sb3_pip.experiments.arguments import add_launcher_arguments, add_output_arguments, make_launcher, positive
 from sb3_pip.experiments.plots import finish_axes, new_figure, plot_groups, save_figure
 from sb3_pip.experiments.records import group
-from sb3_pip.experiments.stats import aggregate
+from sb3_pip.experiments.stats import aggregate, first_reaching, first_return_reaching
 from sb3_pip.experiments.tables import format_value, markdown_table
 
 REPO = Path(__file__).resolve().parents[1]
@@ -141,6 +142,50 @@ TARGETS = (
     Target("Pendulum-v1", 10_000, -180.0, episode_floor=-400.0),
     Target("DMCPendulumSwingup-v0", 100_000, 750.0),
     Target("DMCCartpoleSwingupSparse-v0", 100_000, 600.0),
+)
+
+
+@dataclass(frozen=True)
+class EpisodeTarget:
+    """
+    What PIP should reach on one of the paper's tasks, in training episodes: ``threshold`` of ``metric`` within
+    ``max_episode`` episodes (the mean over seeds of the first episode reaching it; every seed must reach it), and in
+    fewer episodes than ``rival``. A rival's seed that never reaches it counts as reaching it at its run's last
+    episode, a bound in the rival's favour.
+
+    ``metric``: ``"eval_success"``, the success rate of an evaluation (the episodes before the first evaluation at
+    ``threshold`` or more); ``"train_return"``, the mean training return of the last ``window`` episodes.
+    """
+
+    env_id: str
+    metric: str
+    threshold: float
+    max_episode: int
+    window: int = 50
+    rival: str = "sac"
+
+    @property
+    def text(self) -> str:
+        """The target in words, e.g. ``"eval success >= 90% within 150 episodes (mean over seeds), sooner than sac"``."""
+        if self.metric == "eval_success":
+            what = f"eval success >= {self.threshold:.0%}"
+        else:
+            what = f"training return (mean of {self.window} episodes) >= {self.threshold:g}"
+        return f"{what} within {self.max_episode} episodes (mean over seeds), sooner than {self.rival}"
+
+    def first_episode(self, result: RunResult) -> int | None:
+        """The first training episode count at which a run reaches the target's threshold (``None``: never)."""
+        if self.metric == "eval_success":
+            first = first_reaching(*result.eval_curve("success"), self.threshold)
+            return None if first is None else int(first)
+        return first_return_reaching(result.train_returns, self.threshold, self.window)
+
+
+#: The targets of the paper's two tasks, which PIP met with ``zoo_configs/pip.yml`` in the sample-efficiency
+#: benchmark (docs/results.md).
+EPISODE_TARGETS = (
+    EpisodeTarget("SparsePendulum-v0", "eval_success", 0.9, 150),
+    EpisodeTarget("ContinuousGridWorld-v0", "train_return", 12.0, 400),
 )
 
 
@@ -366,6 +411,52 @@ def check_target(
     return check
 
 
+def _episodes_text(values: Sequence[int | None]) -> str:
+    return ", ".join("never" if v is None else str(v) for v in values)
+
+
+def check_episode_target(
+    target: EpisodeTarget, records: Sequence[dict[str, Any]], algo: str = "pip", steps_scale: float = 1.0
+) -> dict[str, Any]:
+    """
+    An episode target against the runs of ``algo`` and of the target's rival: the first episode reaching the threshold
+    per seed, the means, and ``result``: ``"met"``, ``"missed"`` or ``"not measured"`` (no run of ``algo`` or of the
+    rival). The episode limit is scaled as the budgets (``steps_scale``).
+    """
+
+    def runs_of(name: str) -> list[RunResult]:
+        chosen = (r for r in records if r["env"] == target.env_id and r["algo"] == name)
+        return [RunResult.from_record(r) for r in sorted(chosen, key=lambda r: r["seed"])]
+
+    runs, rivals = runs_of(algo), runs_of(target.rival)
+    firsts = [target.first_episode(r) for r in runs]
+    rival_firsts = [target.first_episode(r) for r in rivals]
+    limit = scaled(target.max_episode, steps_scale)
+    check: dict[str, Any] = {
+        "env": target.env_id,
+        "algo": algo,
+        "episodes": limit,
+        "target": target.text,
+        "seeds": len(runs),
+        "per_seed": firsts,
+        "mean": None,
+        "rival": target.rival,
+        "rival_per_seed": rival_firsts,
+        "rival_mean": None,
+        "result": "not measured",
+    }
+    if not runs or not rivals:
+        return check
+    # a rival's seed that never reaches the threshold counts at its last episode (in its favour)
+    bounded = [len(r.train_returns) if first is None else first for r, first in zip(rivals, rival_firsts, strict=True)]
+    check["rival_mean"] = float(np.mean(bounded))
+    if None not in firsts:
+        check["mean"] = float(np.mean(firsts))
+    met = check["mean"] is not None and check["mean"] <= limit and check["mean"] < check["rival_mean"]
+    check["result"] = "met" if met else "missed"
+    return check
+
+
 def _steps_text(step: int, steps_scale: float) -> str:
     return f"{step:,}" if steps_scale == 1 else f"{step:,} (x {steps_scale:g}: {scaled(step, steps_scale):,})"
 
@@ -395,20 +486,33 @@ def task_table(rows: Sequence[dict[str, Any]], refs: Sequence[dict[str, Any]], e
     return markdown_table(header, lines)
 
 
+def _measured_text(check: dict[str, Any]) -> str:
+    """The measured side of a target's row (``check_target`` or ``check_episode_target``)."""
+    if "episodes" in check:  # an episode target
+        if check["result"] == "not measured":
+            return "-"
+        mean = "never in every seed" if check["mean"] is None else f"mean {check['mean']:.0f}"
+        return (
+            f"episodes {_episodes_text(check['per_seed'])} ({mean}); {check['rival']} "
+            f"{_episodes_text(check['rival_per_seed'])} (mean {check['rival_mean']:.0f}, never counted at the last episode)"
+        )
+    if check["mean"] is None:
+        return "-"
+    per_seed = ", ".join(format_value(v) for v in check["per_seed"])
+    measured = f"{check['mean']:.1f} (per seed {per_seed})"
+    if check["lowest_episode"] is not None:
+        measured += f"; lowest episode {check['lowest_episode']:.1f}"
+    return measured
+
+
 def targets_table(checks: Sequence[dict[str, Any]]) -> str:
     """The targets of PIP with the measured values and whether each is met."""
     lines = []
     for check in checks:
-        if check["mean"] is None:
-            measured = "-"
-        else:
-            per_seed = ", ".join(format_value(v) for v in check["per_seed"])
-            measured = f"{check['mean']:.1f} (per seed {per_seed})"
-            if check["lowest_episode"] is not None:
-                measured += f"; lowest episode {check['lowest_episode']:.1f}"
-        lines.append([check["env"], f"{check['steps']:,}", check["target"], measured, check["result"]])
+        budget = f"{check['episodes']:,} episodes" if "episodes" in check else f"{check['steps']:,}"
+        lines.append([check["env"], budget, check["target"], _measured_text(check), check["result"]])
     algo = checks[0]["algo"] if checks else "pip"
-    return markdown_table(["task", "steps", f"target of {algo}", "measured", "result"], lines)
+    return markdown_table(["task", "steps or episodes", f"target of {algo}", "measured", "result"], lines)
 
 
 def summary_markdown(result: dict[str, Any]) -> str:
@@ -458,6 +562,14 @@ def plot_task(
     title = env_id + ("" if steps_scale == 1 else f" (steps x {steps_scale:g})")
     finish_axes(ax, "environment steps", "evaluation return", title)
     save_figure(fig, path)
+
+
+def targets_of(records: Sequence[dict[str, Any]], args: argparse.Namespace) -> list[dict[str, Any]]:
+    """The checks of every target of the tasks run: in steps (:data:`TARGETS`), then in episodes (:data:`EPISODE_TARGETS`)."""
+    checks = [check_target(t, records, steps_scale=args.steps_scale) for t in TARGETS if t.env_id in args.tasks]
+    return checks + [
+        check_episode_target(t, records, steps_scale=args.steps_scale) for t in EPISODE_TARGETS if t.env_id in args.tasks
+    ]
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -513,9 +625,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "argv": sys.argv[1:] if argv is None else list(argv),
         "settings": {k: v for k, v in vars(args).items() if k not in ("force", "plot_only", "launcher", "address", "jobs")},
         "tasks": tasks,
-        "targets": [check_target(t, records, steps_scale=args.steps_scale) for t in TARGETS if t.env_id in args.tasks]
-        if "pip" in args.algos
-        else [],
+        "targets": targets_of(records, args) if "pip" in args.algos else [],
         "runs": [{k: v for k, v in r.items() if k not in CURVES} for r in records],
         "ran": [spec.result_file.name for spec in todo],
         "reused": [spec.result_file.name for spec, _ in runs.reused],

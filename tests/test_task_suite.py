@@ -201,6 +201,43 @@ def test_targets(suite):
     )
 
 
+def _episode_record(env_id, seed, algo, success_rates=(), train_returns=(0.0,) * 10):
+    """A record with evaluations ``(episode, success rate)`` and the training returns."""
+    evals = [{"step": 0, "episode": e, "success_rate": r, "mean_return": 0.0, "returns": [0.0]} for e, r in success_rates]
+    return {"algo": algo, "env": env_id, "seed": seed, "evals": evals, "train_returns": list(train_returns),
+            "wall_clock_s": 1.0}  # fmt: skip
+
+
+def test_episode_targets(suite):
+    pendulum, grid = suite.EPISODE_TARGETS
+    env = pendulum.env_id
+    pip = [_episode_record(env, k, "pip", [(40, 0.5), (e, 0.9), (e + 10, 1.0)]) for k, e in enumerate((50, 120, 50))]
+    sac = [_episode_record(env, 0, "sac", [(200, 0.9)], [0.0] * 250), _episode_record(env, 1, "sac", [], [0.0] * 250)]
+    check = suite.check_episode_target(pendulum, pip + sac)
+    assert check["per_seed"] == [50, 120, 50] and check["mean"] == pytest.approx(73.33, abs=0.01)
+    assert check["rival_per_seed"] == [200, None] and check["rival_mean"] == 225  # never: at its last episode, 250
+    assert check["result"] == "met"
+    assert suite.check_episode_target(pendulum, pip)["result"] == "not measured"  # no rival
+    slow = [_episode_record(env, k, "pip", [(e, 0.95)]) for k, e in enumerate((100, 250, 200))]
+    assert suite.check_episode_target(pendulum, slow + sac)["result"] == "missed"  # mean 183 > 150
+    never = [*pip[:2], _episode_record(env, 2, "pip", [(250, 0.8)])]
+    check = suite.check_episode_target(pendulum, never + sac)
+    assert check["result"] == "missed" and check["mean"] is None and check["per_seed"] == [50, 120, None]
+    fast_rival = [_episode_record(env, 0, "sac", [(60, 1.0)])]
+    assert suite.check_episode_target(pendulum, pip + fast_rival)["result"] == "missed"  # not sooner than SAC
+
+    # the grid world: the first 50-episode window of training returns at 12; the limit scales as the budgets
+    returns = [0.0] * 100 + [12.0] * 60
+    runs = [_episode_record(grid.env_id, 0, "pip", train_returns=returns)]
+    runs.append(_episode_record(grid.env_id, 0, "sac", train_returns=[0.0] * 400))
+    check = suite.check_episode_target(grid, runs)
+    assert check["per_seed"] == [150] and check["rival_mean"] == 400 and check["result"] == "met"
+    assert suite.check_episode_target(grid, runs, steps_scale=0.25)["result"] == "missed"  # limit 100 episodes
+    table = suite.targets_table([check])
+    assert "| ContinuousGridWorld-v0 | 400 episodes | training return (mean of 50 episodes) >= 12 within 400" in table
+    assert "episodes 150 (mean 150); sac never (mean 400, never counted at the last episode) | met |" in table
+
+
 def test_summary_rows(suite):
     records = [
         _record("DMCPendulumSwingup-v0", k, [(50_000, [0.0]), (100_000, [v])], wall=100.0 + k, eval_wall=50.0)

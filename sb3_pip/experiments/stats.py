@@ -54,6 +54,19 @@ def first_reaching(x: Sequence[float], y: Sequence[float], threshold: float) -> 
     return np.asarray(x)[hits[0]].item() if hits.size else None
 
 
+def first_return_reaching(returns: Sequence[float], target: float, window: int) -> int | None:
+    """
+    The first episode count ``e >= window`` whose last ``window`` training returns average at least ``target``.
+
+    :param returns: training returns in episode order
+    :param target: the mean return to reach (up to a rounding tolerance of ``1e-9``)
+    :param window: how many of the latest returns each mean covers
+    :return: the episode count, ``None`` if no window of ``window`` episodes reaches ``target``
+    """
+    averages = moving_average(returns, window)[window - 1 :]
+    return first_reaching(np.arange(window, len(returns) + 1), averages, target - 1e-9)
+
+
 def mean_and_band(curves: Sequence[Sequence[float]], low: float = 5, high: float = 95) -> tuple[np.ndarray, ...]:
     """
     The mean of curves and a percentile band around it, over curves cut to the shortest.
