@@ -651,3 +651,71 @@ def test_a_bad_planner_argument_raises_a_value_error_naming_it(planner, kwargs, 
 
     with pytest.raises(ValueError, match=match):
         get_planner_class(planner)(action_low=[-1.0], action_high=[1.0], **kwargs)
+
+
+# --- spaces and budgets no SB3 default covers -------------------------------------------------------------------------
+
+
+class _Endless(gym.Env):
+    """A point in the plane moved by the action: no time limit and no terminal state, so an episode never ends."""
+
+    def __init__(self, observation_space=None, action_space=None):
+        self.observation_space = observation_space or gym.spaces.Box(-1.0, 1.0, (2,))
+        self.action_space = action_space or gym.spaces.Box(-0.1, 0.1, (2,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.state = np.zeros(self.observation_space.shape, dtype=np.float32)
+        return self.state.copy(), {}
+
+    def step(self, action):
+        self.state = np.clip(self.state + np.resize(action, self.state.shape), -1.0, 1.0).astype(np.float32)
+        return self.state.copy(), -float(np.abs(self.state).sum()), False, False, {}
+
+
+def _small(model_class, env, **kwargs):
+    policy_kwargs = dict(
+        net_arch=[8], **({"planner_kwargs": dict(n_particles=8, n_iterations=1, n_neighbors=4)} if model_class is PIP else {})
+    )
+    extra = dict(dynamics_epochs=1) if model_class is PIP else {}
+    return model_class(
+        "MlpPolicy", env, learning_starts=20, batch_size=16, policy_kwargs=policy_kwargs, seed=0, **extra, **kwargs
+    )
+
+
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_learn_stops_at_its_budget_inside_an_endless_episode(model_class):
+    model = _small(model_class, _Endless())
+    model.learn(50)  # trains once per episode by default, and this episode never ends
+    assert model.num_timesteps == 50 and model._n_updates > 0  # it trained on the steps of the unfinished episode
+    model.learn(30, reset_num_timesteps=False)
+    buffer = model.replay_buffer
+    assert model.num_timesteps == 80 and buffer.pos == 80
+    # a rollout ends after a whole step: the next learn() goes on from the last observation stored
+    np.testing.assert_array_equal(buffer.observations[50], buffer.next_observations[49])
+    np.testing.assert_array_equal(buffer.next_observations[79], model._last_obs)
+
+
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_a_time_limited_episode_is_cut_at_the_budget_in_steps_of_train_freq_only(model_class):
+    episodes = _small(model_class, gym.wrappers.TimeLimit(_Endless(), 40))
+    episodes.learn(50)
+    assert episodes.num_timesteps == 50  # not the end of the second episode, at 80
+    steps = _small(model_class, gym.wrappers.TimeLimit(_Endless(), 40), train_freq=16)
+    steps.learn(50)
+    assert steps.num_timesteps == 64  # SB3's rule: the last rollout of 16 steps is collected whole
+
+
+@pytest.mark.parametrize("model_class", ALGOS)
+@pytest.mark.parametrize(
+    "observation_space, action_space, match",
+    [
+        (None, gym.spaces.Box(-np.inf, np.inf, (2,)), "needs finite action bounds, got Box"),
+        (None, gym.spaces.Box(np.array([-1.0, -np.inf]), np.array([1.0, 1.0])), "needs finite action bounds"),
+        (gym.spaces.Box(-1.0, 1.0, (0,)), None, "needs at least one observation dimension"),
+        (None, gym.spaces.Box(-1.0, 1.0, (0,)), "needs at least one action dimension"),
+    ],
+)
+def test_spaces_with_no_range_or_no_dimension_are_refused_by_name(model_class, observation_space, action_space, match):
+    with pytest.raises(ValueError, match=f"{model_class.__name__} {match}"):
+        _small(model_class, _Endless(observation_space, action_space))

@@ -532,7 +532,8 @@ def test_user_module_with_the_training_contract_is_trained():
 @pytest.mark.parametrize(
     "learning_starts, total_timesteps, train_freq, end, fitted",
     [
-        (100, 100, (1, "episode"), 105, True),  # the 15-step episode that crosses learning_starts ends at 105
+        (100, 110, (1, "episode"), 110, True),  # learn() stops at its budget inside the episode
+        (100, 100, (1, "episode"), 100, False),  # the budget ends with the random steps: no planned step follows
         (89, 88, 7, 91, True),  # 7-step rollouts: 84, then 91
         (90, 90, (1, "episode"), 90, False),  # learn() ends with the random steps: nothing planned, nothing fitted
     ],

@@ -90,8 +90,8 @@ def test_the_suite_runs_summarizes_and_resumes(suite, tmp_path, capsys):
         steps, every = (20, 10) if env_id == "Pendulum-v1" else (200, 100)
         assert record["steps"] == record["steps_done"] == steps and record["eval_every_steps"] == every
         assert [e["step"] for e in record["evals"]] == [every, steps] and len(record["evals"][0]["returns"]) == 1
-    # PIP updates once per episode: stopped inside its first episode at the budget, the step past it not stored
-    assert runs["pip", "Pendulum-v1"]["timesteps"] == 21 and runs["sac", "Pendulum-v1"]["timesteps"] == 20
+    # PIP updates once per episode, and its learn() stops at the budget inside its first episode, as SAC's does
+    assert runs["pip", "Pendulum-v1"]["timesteps"] == 20 and runs["sac", "Pendulum-v1"]["timesteps"] == 20
     for env_id in ("Pendulum-v1", "DMCPendulumSwingup-v0"):
         assert (tmp_path / f"{env_id}.png").stat().st_size > 0
         task = result["tasks"][env_id]

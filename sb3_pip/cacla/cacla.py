@@ -60,8 +60,9 @@ class CACLA(ValueCriticAlgorithm):
     :param tau: soft-update coefficient of the critic's target network; with ``tau=1`` and
         ``target_update_interval=1`` (the default, the paper's) the critic bootstraps from itself
     :param gamma: discount factor
-    :param train_freq: update every ``train_freq`` steps, or ``(n, "episode")`` (default: each episode; with several
-        envs it becomes ``n`` times the time limit in steps and ``gradient_steps`` is multiplied by ``n_envs``)
+    :param train_freq: update every ``train_freq`` steps, or ``(n, "episode")`` (default: each episode; ``learn()``
+        stops at ``total_timesteps`` inside an episode and trains on its steps so far; with several envs it becomes
+        ``n`` times the time limit in steps and ``gradient_steps`` is multiplied by ``n_envs``)
     :param gradient_steps: gradient steps per update (``-1``: as many as environment steps collected)
     :param target_update_interval: update the critic's target network every this many gradient steps
     :param use_variance: CACLA+Var: repeat the actor update ``ceil(delta / sqrt(var))`` times for a positive TD error

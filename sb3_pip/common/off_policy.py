@@ -16,7 +16,9 @@ from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import (
@@ -196,6 +198,10 @@ class _NoStore:
 _NO_STORE = _NoStore()
 
 
+class _BudgetSpent(Exception):
+    """Raised by ``_sample_action`` when ``learn()``'s budget is collected inside a rollout; ends the rollout."""
+
+
 class ValueCriticAlgorithm(OffPolicyAlgorithm):
     """
     Base of PIP and CACLA: an SB3 off-policy algorithm whose critic is a state-value network ``V(s)`` learned by TD(0)
@@ -267,12 +273,22 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
     ) -> None:
         policy, env = split_policy_and_env(type(self).__name__, policy, env, self.policy_aliases, _init_setup_model)
         check_int_arg(stats_window_size, "stats_window_size", 1, ": the episodes the rollout statistics average over")
-        super().__init__(
-            **self._base_arguments(locals(), exclude=self._OWN_ARGUMENTS),  # all but ours to SB3's, by name
-            sde_support=False,
-            support_multi_env=True,
-            supported_action_spaces=None,  # checked in _check_critic_arguments, with a ValueError
-        )
+        try:
+            super().__init__(
+                **self._base_arguments(locals(), exclude=self._OWN_ARGUMENTS),  # all but ours to SB3's, by name
+                sde_support=False,
+                support_multi_env=True,
+                supported_action_spaces=None,  # checked in _check_critic_arguments, with a ValueError
+            )
+        except AssertionError as error:  # SB3 asserts finite action bounds; say which and what to do
+            space = getattr(self, "action_space", None)
+            if isinstance(space, spaces.Box) and not (np.isfinite(space.low).all() and np.isfinite(space.high).all()):
+                raise ValueError(
+                    f"{type(self).__name__} needs finite action bounds, got {space}: declare the range of actions "
+                    "the environment accepts as its action_space's low and high (actions are searched and scaled "
+                    "within them)."
+                ) from error
+            raise
         self.target_update_interval = target_update_interval
         # steps and episodes collected in the current rollout, counted as SB3's collect_rollouts counts them
         self._rollout_collected = (0, 0)
@@ -347,9 +363,25 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         super()._convert_train_freq()
         convert_episode_train_freq(self)
 
-    def collect_rollouts(self, *args: Any, **kwargs: Any) -> RolloutReturn:
+    def collect_rollouts(self, env: VecEnv, callback: BaseCallback, *args: Any, **kwargs: Any) -> RolloutReturn:
+        """SB3's rollout; with an episode-based ``train_freq`` it also ends once ``learn()``'s ``total_timesteps`` are
+        collected, where SB3 would go on to the end of the episode (forever in an environment whose episodes never
+        end): the steps collected are trained on as a rollout of their own and ``learn()`` returns at its budget. A
+        ``train_freq`` in steps keeps SB3's rule (the last rollout is collected whole)."""
         self._rollout_collected = (0, 0)
-        return super().collect_rollouts(*args, **kwargs)
+        try:
+            return super().collect_rollouts(env, callback, *args, **kwargs)
+        except _BudgetSpent:
+            callback.on_rollout_end()
+            steps, episodes = self._rollout_collected
+            return RolloutReturn(steps * env.num_envs, episodes, continue_training=True)
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self._budget_ends_rollouts() and self._rollout_collected[0] > 0 and self.num_timesteps >= self._total_timesteps:
+            raise _BudgetSpent  # before acting: the last step is stored, nothing is half done (see collect_rollouts)
+        return super()._sample_action(learning_starts, action_noise, n_envs)
 
     def _store_transition(
         self,
@@ -444,12 +476,18 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
             self.logger.record("rollout/non_finite_skipped", self.non_finite_skipped)
         super().dump_logs()
 
+    def _budget_ends_rollouts(self) -> bool:
+        """Whether a rollout ends at ``learn()``'s budget: with an episode-based ``train_freq`` (see
+        :meth:`collect_rollouts`)."""
+        return self.train_freq.unit == TrainFrequencyUnit.EPISODE
+
     def _another_step_follows(self) -> bool:
         """After an environment step of ``learn()`` (e.g. in ``_on_step``): whether another one follows, in this rollout
-        (which goes on until ``train_freq`` is collected, past ``total_timesteps`` if need be) or in the next."""
-        return self.num_timesteps < self._total_timesteps or should_collect_more_steps(
-            self.train_freq, *self._rollout_collected
-        )
+        or in the next (a rollout in steps goes on until ``train_freq`` is collected, past ``total_timesteps`` if need
+        be; one in episodes ends at ``total_timesteps``, see :meth:`collect_rollouts`)."""
+        if self.num_timesteps < self._total_timesteps:
+            return True
+        return not self._budget_ends_rollouts() and should_collect_more_steps(self.train_freq, *self._rollout_collected)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_rollout_collected", "phase_clock"]

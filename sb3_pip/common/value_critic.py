@@ -223,6 +223,9 @@ class ValueCriticPolicy(BasePolicy):
                 f"{name} needs a 1-D Box observation space, got {observation_space}: flatten it "
                 f"(gymnasium.wrappers.FlattenObservation){observation_reason}."
             )
+        for kind, space in (("action", action_space), ("observation", observation_space)):
+            if space.shape[0] == 0:
+                raise ValueError(f"{name} needs at least one {kind} dimension, got {space}: the {kind} space is empty.")
 
     def make_critic(self) -> ValueCritic:
         """A new state-value critic with its own features extractor."""

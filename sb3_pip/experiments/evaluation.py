@@ -185,9 +185,10 @@ class StepEvalCallback(_EvalCallback):
     """
     Evaluates every ``eval_every`` environment steps, as SB3's ``EvalCallback`` does (the model as updated by that
     step), and stops training after ``steps``: the evaluation of the last step runs when training ends, after the
-    updates that followed it. ``model.learn(steps)`` stops there by itself, except for an algorithm that updates once
-    per episode and is inside an episode: it is stopped at the step past the budget, which SB3 takes but stores not
-    (the episode's part within the budget is left without its update).
+    updates that followed it. ``model.learn(steps)`` stops there by itself (PIP and CACLA also inside an episode, after
+    an update on its steps so far), except for an SB3 algorithm that updates once per episode and is inside an
+    episode: it is stopped at the step past the budget, which SB3 takes but stores not (the episode's part within the
+    budget is left without its update).
 
     :param eval_env: from :func:`make_eval_env`
     :param steps: training environment steps (counted as ``num_timesteps``: over all environments of a ``VecEnv``)

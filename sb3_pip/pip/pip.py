@@ -62,7 +62,8 @@ class PIP(ValueCriticAlgorithm):
     :param tau: soft-update coefficient of the critic's target network; with ``tau=1`` and
         ``target_update_interval=1`` (the defaults) the critic bootstraps from itself
     :param gamma: discount factor
-    :param train_freq: update the critic every ``train_freq`` steps, or ``(n, "episode")`` (default: each episode)
+    :param train_freq: update the critic every ``train_freq`` steps, or ``(n, "episode")`` (default: each episode;
+        ``learn()`` stops at ``total_timesteps`` inside an episode and trains on its steps so far)
     :param gradient_steps: critic gradient steps per update (``-1``: as many as environment steps collected)
     :param target_update_interval: update the target network every this many gradient steps
     :param dynamics_model: ``"learned"`` (an MLP), ``"ensemble"`` (``n_members`` MLPs batched as one module, each fitted
