@@ -579,6 +579,8 @@ BAD_ARGUMENTS = [
     ("both", dict(policy_kwargs=dict(optimizer_kwargs=[0.9])), "optimizer_kwargs"),
     ("both", dict(policy_kwargs=dict(features_extractor_class=dict)), "features_extractor_class"),
     ("both", dict(policy_kwargs=dict(features_extractor_kwargs="rbf")), "features_extractor_kwargs"),
+    ("both", dict(policy_kwargs=dict(net_arc=[8])), "policy_kwargs has 'net_arc', which .*Policy takes no .* net_arch,"),
+    ("both", dict(device="tpu"), "`device` must be a torch.device or its name \\('auto', 'cpu'"),
     # PIP and its policy, planner and dynamics models
     (PIP, dict(dynamics_kwargs=[("net_arch", [8])]), "dynamics_kwargs"),
     (PIP, dict(dynamics_learning_rate=-1e-3), "dynamics_learning_rate"),

@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
+import torch as th
 from torch import nn
 
 __all__ = [
     "build_with",
     "check_activation",
     "check_bool",
+    "check_device",
     "check_int_arg",
+    "check_keywords",
     "check_kwargs",
     "check_layers",
     "check_learning_rate",
@@ -126,6 +130,36 @@ def check_activation(value: Any, name: str) -> type[nn.Module]:
         hint = ": pass the class, e.g. torch.nn.ReLU (not torch.nn.ReLU())" if isinstance(value, nn.Module) else ""
         raise _fail(name, "a torch.nn.Module class such as torch.nn.ReLU", value, hint)
     return value
+
+
+def check_device(value: Any, name: str = "device", allow_auto: bool = False) -> th.device | str:
+    """A ``torch.device`` or its name (``"auto"`` too with ``allow_auto``), returned as given; else a ``ValueError``."""
+    if allow_auto and isinstance(value, str) and value == "auto":
+        return value
+    try:
+        th.device(value)
+    except (TypeError, RuntimeError) as error:
+        names = "'auto', 'cpu', 'cuda', 'cuda:0'" if allow_auto else "'cpu', 'cuda', 'cuda:0'"
+        raise ValueError(f"`{name}` must be a torch.device or its name ({names}), got {value!r}.") from error
+    return value
+
+
+def check_keywords(cls: Any, kwargs: Mapping[str, Any], name: str, supplied: Iterable[str] = ()) -> None:
+    """
+    A ``ValueError`` naming the keys of ``kwargs`` (the argument ``name``) that ``cls`` has no constructor argument
+    of, with the arguments it has but those in ``supplied`` (given by the caller, not by ``kwargs``). Nothing is
+    checked for a constructor that takes ``**kwargs``.
+    """
+    parameters = inspect.signature(cls).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        return
+    unknown = sorted(set(kwargs) - set(parameters))
+    if unknown:
+        valid = [key for key, p in parameters.items() if key not in supplied and p.kind is not p.VAR_POSITIONAL]
+        raise ValueError(
+            f"{name} has {', '.join(map(repr, unknown))}, which {cls.__name__} takes no argument of: its arguments "
+            f"are {', '.join(valid)}."
+        )
 
 
 def build_with(cls: Any, name: str, *args: Any, **kwargs: Any) -> Any:

@@ -33,7 +33,15 @@ from stable_baselines3.common.utils import polyak_update, should_collect_more_st
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from sb3_pip.common.checks import check_bool, check_int_arg, check_kwargs, check_learning_rate, check_real
+from sb3_pip.common.checks import (
+    check_bool,
+    check_device,
+    check_int_arg,
+    check_keywords,
+    check_kwargs,
+    check_learning_rate,
+    check_real,
+)
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor, update_normalizers
 from sb3_pip.common.files import is_path, write_atomically
 from sb3_pip.common.flatten import flatten_dict_observations
@@ -273,6 +281,7 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
     ) -> None:
         policy, env = split_policy_and_env(type(self).__name__, policy, env, self.policy_aliases, _init_setup_model)
         check_int_arg(stats_window_size, "stats_window_size", 1, ": the episodes the rollout statistics average over")
+        check_device(device, allow_auto=True)
         try:
             super().__init__(
                 **self._base_arguments(locals(), exclude=self._OWN_ARGUMENTS),  # all but ours to SB3's, by name
@@ -340,6 +349,7 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         check_int_arg(self.torch_threads, "torch_threads", 1, hint, allow_none=True)
         check_kwargs(self.replay_buffer_kwargs, "replay_buffer_kwargs")
         policy_kwargs = check_kwargs(self.policy_kwargs, "policy_kwargs")
+        check_keywords(self.policy_class, policy_kwargs, "policy_kwargs", ("observation_space", "action_space", "lr_schedule"))
         check_kwargs(policy_kwargs.get("features_extractor_kwargs"), "features_extractor_kwargs")
         check_int_arg(self.seed, "seed", allow_none=True)
         check_int_arg(self.verbose, "verbose", 0, ": 0 none, 1 info, 2 debug")

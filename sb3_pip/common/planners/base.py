@@ -26,6 +26,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 import torch as th
 
+from sb3_pip.common.checks import check_device
 from sb3_pip.common.planners.schedules import (
     IntSchedule,
     check_int,
@@ -106,10 +107,7 @@ def as_bound(value: Any, name: str) -> np.ndarray:
 
 def resolve_device(device: th.device | str) -> th.device:
     """``"cuda"`` -> ``cuda:<current>``, so the planner's device compares equal to the devices of CUDA tensors."""
-    try:
-        device = th.device(device)
-    except (TypeError, RuntimeError) as error:
-        raise ValueError(f"`device` must be a torch.device or its name ('cpu', 'cuda', 'cuda:0'), got {device!r}.") from error
+    device = th.device(check_device(device))
     if device.type == "cuda" and device.index is None and th.cuda.is_available():
         device = th.device("cuda", th.cuda.current_device())
     return device
