@@ -354,9 +354,10 @@ def test_skip_non_finite_leaves_the_step_out_warns_and_counts(model_class):
     assert all(th.isfinite(p).all() for p in model.policy.parameters())
 
 
-def test_skip_non_finite_with_several_envs_leaves_out_the_step_of_each():
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_skip_non_finite_with_several_envs_leaves_out_the_step_of_each(model_class):
     env = make_vec_env(lambda: _Poisoned(gym.make(GRID), "observation"), n_envs=2, vec_env_cls=DummyVecEnv)
-    model = quick_model(CACLA, env, skip_non_finite=True)
+    model = quick_model(model_class, env, skip_non_finite=True)  # from the NaN observation each env acts at random
     with pytest.warns(RuntimeWarning, match="next observation"):
         model.learn(60)
     assert model.non_finite_skipped == 4  # both envs poisoned at step 20, then their NaN start of step 21
@@ -394,11 +395,14 @@ def test_a_plan_with_no_finite_score_names_the_model_that_gave_it(poison, match)
             model.predict(observations(GRID, 2), deterministic=deterministic)
 
 
-def test_a_non_finite_observation_given_to_predict_is_named():
-    model = quick_model(PIP)
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_a_non_finite_observation_given_to_predict_is_named(model_class):
+    model = quick_model(model_class)
     obs = observations(GRID, 2)
     obs[1, 0] = np.nan
-    with pytest.raises(ValueError, match=r"non-finite observations \(NaN or inf\) in row\(s\) \[1\]"):
+    with pytest.raises(
+        ValueError, match=rf"{model_class.__name__} got non-finite observations \(NaN or inf\) in row\(s\) \[1\]"
+    ):
         model.predict(obs, deterministic=True)
 
 

@@ -80,6 +80,7 @@ class CACLA(ValueCriticAlgorithm):
     :param n_steps: n-step returns for the critic and the TD errors (1: TD(0), the paper's)
     :param skip_non_finite: a NaN or infinite observation, reward or action raises a ``ValueError`` as it enters the
         replay buffer (``False``), or its step is left out with a warning and counted in ``rollout/non_finite_skipped``
+        (an env whose observation was non-finite then takes a random action)
     :param torch_threads: torch threads while ``learn()`` and ``predict()`` run, torch's setting given back after (1:
         fastest for these small networks on a CPU); ``None`` leaves torch's setting alone
     :param policy_kwargs: keyword arguments of the policy (``net_arch``, ``activation_fn``, ``actor_activation_fn``,

@@ -133,6 +133,8 @@ class CACLAPolicy(ValueCriticPolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         # The actor is deterministic: exploration noise is added by the algorithm (action_noise).
+        assert isinstance(observation, th.Tensor)
+        self.check_finite_observations(observation, "the actor acts on the observation")
         return self.actor(observation)
 
     def set_training_mode(self, mode: bool) -> None:

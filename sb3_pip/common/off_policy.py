@@ -391,7 +391,23 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
     ) -> tuple[np.ndarray, np.ndarray]:
         if self._budget_ends_rollouts() and self._rollout_collected[0] > 0 and self.num_timesteps >= self._total_timesteps:
             raise _BudgetSpent  # before acting: the last step is stored, nothing is half done (see collect_rollouts)
-        return super()._sample_action(learning_starts, action_noise, n_envs)
+        last_obs = self._last_obs
+        stuck = None
+        if self.skip_non_finite and isinstance(last_obs, np.ndarray) and self.num_timesteps >= learning_starts:
+            stuck = ~np.isfinite(last_obs.reshape(len(last_obs), -1).astype(np.float64)).all(axis=1)
+        if stuck is None or not stuck.any():
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        # An env whose last observation was non-finite (its step was left out) acts at random: the policy refuses
+        # to act on it, and the transition it starts is left out of the buffer as well.
+        self._last_obs = np.where(stuck.reshape(-1, *[1] * (last_obs.ndim - 1)), 0.0, last_obs).astype(last_obs.dtype)
+        try:
+            actions, buffer_actions = super()._sample_action(learning_starts, action_noise, n_envs)
+        finally:
+            self._last_obs = last_obs
+        random_actions = np.stack([self.action_space.sample() for _ in range(n_envs)])
+        actions[stuck] = random_actions[stuck]
+        buffer_actions[stuck] = self.policy.scale_action(random_actions[stuck])
+        return actions, buffer_actions
 
     def _store_transition(
         self,

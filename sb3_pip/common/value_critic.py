@@ -227,6 +227,17 @@ class ValueCriticPolicy(BasePolicy):
             if space.shape[0] == 0:
                 raise ValueError(f"{name} needs at least one {kind} dimension, got {space}: the {kind} space is empty.")
 
+    def check_finite_observations(self, obs: th.Tensor, why: str) -> None:
+        """A ``ValueError`` naming the rows of a batch of observations ``(n, obs_dim)`` that hold a NaN or infinite
+        value (``why``: why an action needs a finite observation)."""
+        finite = th.isfinite(obs.reshape(len(obs), -1)).all(dim=1)
+        if not bool(finite.all()):
+            rows = (~finite).nonzero().flatten().tolist()[:8]
+            raise ValueError(
+                f"{self.space_reasons[0]} got non-finite observations (NaN or inf) in row(s) {rows}: {why}, so it "
+                "must be finite."
+            )
+
     def make_critic(self) -> ValueCritic:
         """A new state-value critic with its own features extractor."""
         raise NotImplementedError

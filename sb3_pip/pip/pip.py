@@ -98,6 +98,7 @@ class PIP(ValueCriticAlgorithm):
     :param n_steps: n-step returns for the critic (1: TD(0))
     :param skip_non_finite: a NaN or infinite observation, reward or action raises a ``ValueError`` as it enters the
         replay buffer (``False``), or its step is left out with a warning and counted in ``rollout/non_finite_skipped``
+        (an env whose observation was non-finite then takes a random action)
     :param torch_threads: torch threads while ``learn()`` and ``predict()`` run, torch's setting given back after (1:
         fastest for these small networks on a CPU); ``None`` leaves torch's setting alone
     :param policy_kwargs: keyword arguments of :class:`PIPPolicy` (``net_arch``, ``planner_class``,

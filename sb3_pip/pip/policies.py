@@ -321,12 +321,7 @@ class PIPPolicy(ValueCriticPolicy):
                 f"PIP plans for a batch of observations of shape (n, obs_dim) with n >= 1, got shape {tuple(obs.shape)}: "
                 "pass one observation of shape (obs_dim,) or a non-empty batch."
             )
-        finite = th.isfinite(obs).all(dim=1)
-        if not bool(finite.all()):
-            raise ValueError(
-                f"PIP got non-finite observations (NaN or inf) in row(s) {(~finite).nonzero().flatten().tolist()[:8]}: "
-                "plans start from the observation, so it must be finite."
-            )
+        self.check_finite_observations(obs, "plans start from the observation")
         planner = self.eval_planner if deterministic else self.planner
         if planner.device != obs.device:
             planner.to(obs.device)
