@@ -31,6 +31,9 @@ Algorithms (``--algos``):
 * ``td3``      Stable-Baselines3's TD3 with its defaults (no action noise);
 * ``crossq``   sb3-contrib's CrossQ with its defaults.
 
+``--pip-conf FILE`` gives PIP another configuration file for a trial of other settings (e.g.
+``benchmarks/configs/pip_dmc_intrinsic.yml``): its runs record that file, so they go in their own ``--out``.
+
 Seeds 0 .. N-1: N = 3 for PIP on every task and for the baselines on the four cheap tasks, 1 for the baselines on the
 two DeepMind Control tasks (``--seeds N`` sets N for every run).
 
@@ -214,18 +217,23 @@ def has_section(path: Path, env_id: str) -> bool:
         return env_id in (yaml.safe_load(file) or {})
 
 
-def algo_config(algo: str, env_id: str) -> tuple[AlgoConfig | None, str | None]:
+def algo_config(algo: str, env_id: str, pip_conf: str | None = None) -> tuple[AlgoConfig | None, str | None]:
     """
     The algorithm configuration of a ``--algos`` name on a task, and the name of its configuration file as stored in
     the run's settings (``None``: the algorithm's defaults); ``(None, None)`` where the algorithm is left out there
     (``sac-zoo`` without an rl-zoo section).
+
+    :param algo: a ``--algos`` name
+    :param env_id: the task
+    :param pip_conf: PIP's configuration file (``--pip-conf``; default: the bundled ``zoo_configs/pip.yml``), used
+        where it has a section for the task
     """
     from sb3_pip.zoo import config_path
 
     if algo == "pip":
-        path = config_path("pip")
+        path, name = (config_path("pip"), "zoo_configs/pip.yml") if pip_conf is None else (Path(pip_conf), pip_conf)
         if has_section(path, env_id):
-            return AlgoConfig("pip", str(path)), "zoo_configs/pip.yml"
+            return AlgoConfig("pip", str(path)), name
         return AlgoConfig("pip"), None
     if algo == "sac-zoo":
         path = rl_zoo_file("sac")
@@ -252,7 +260,7 @@ def build_specs(args: argparse.Namespace) -> tuple[list[RunSpec], list[str]]:
     for env_id in args.tasks:
         steps, every, episodes = eval_schedule(args, TASKS[env_id])
         for algo in args.algos:
-            config, conf_name = algo_config(algo, env_id)
+            config, conf_name = algo_config(algo, env_id, args.pip_conf)
             if config is None:
                 skipped.append(f"{algo}@{env_id}")
                 continue
@@ -586,6 +594,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--eval-episodes", type=positive(int), default=None, help="episodes per evaluation (default: the task's, 10)"
     )
+    parser.add_argument(
+        "--pip-conf",
+        default=None,
+        help="PIP's rl-zoo configuration file, used on the tasks it has a section for (default: zoo_configs/pip.yml); "
+        "its runs are other runs than the suite's: give them their own --out",
+    )
     parser.add_argument("--jobs", type=positive(int), default=2, help="parallel processes with --launcher local (default 2)")
     add_launcher_arguments(parser)
     add_output_arguments(parser, DEFAULT_OUT, "summary and figures")
@@ -595,6 +609,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.pip_conf is not None and not Path(args.pip_conf).is_file():
+        parser.error(f"--pip-conf {args.pip_conf}: no such file (give the path of an rl-zoo configuration file for PIP)")
     launcher = make_launcher(parser, args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -159,6 +159,26 @@ def test_the_algorithms_build(suite):
     assert suite.algo_config("sac-zoo", "SparsePendulum-v0") == (None, None)
 
 
+def test_pip_conf_gives_pip_its_sections_and_the_defaults_elsewhere(suite, tmp_path):
+    import gymnasium as gym
+
+    from sb3_pip.experiments.training import build_model
+
+    conf = tmp_path / "trial.yml"
+    conf.write_text("Pendulum-v1:\n  policy: MlpPolicy\n  intrinsic_reward: 0.5\n")
+    config, name = suite.algo_config("pip", "Pendulum-v1", str(conf))
+    assert name == str(conf) and config.conf_file == str(conf)
+    assert build_model(config, "Pendulum-v1", gym.make("Pendulum-v1"), seed=0).intrinsic_reward == 0.5
+    # a task the file has no section for: PIP's defaults (not the bundled pip.yml's section)
+    assert suite.algo_config("pip", "MountainCarContinuous-v0", str(conf)) == (AlgoConfig("pip"), None)
+    specs, _ = suite.build_specs(
+        suite._parser().parse_args(["--tasks", "Pendulum-v1", "--algos", "pip", "--pip-conf", str(conf)])
+    )
+    assert {spec.identity()["conf_file"] for spec in specs} == {str(conf)}
+    with pytest.raises(SystemExit):
+        suite.main(["--pip-conf", str(tmp_path / "missing.yml"), "--plot-only", "--out", str(tmp_path)])
+
+
 # --- summaries and targets on hand-made records ---------------------------------------------------------------------
 
 
