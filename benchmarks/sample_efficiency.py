@@ -32,15 +32,16 @@ return, the mean training return over the last 10% of episodes, and the first ep
 return over the last ``--return-window`` episodes (50) reaches ``--return-target`` (ContinuousGridWorld-v0: 12 within
 400 episodes is this project's target; the optimum is about 13).
 
-Resumable: each run writes ``<algo>__<env>__seed<k>.json`` into ``--out`` when it finishes; a run whose file exists with
-the same settings is not rerun (``--force`` reruns it), one with other settings is rerun. The settings compared are
-the command-line ones: after editing a bundled configuration (``zoo_configs/*.yml``), pass ``--force`` or delete the
-affected files. ``--plot-only`` trains nothing and summarizes the per-run files in ``--out`` of the runs asked for.
-``summary.json`` (also printed on stdout) and the figure ``sample_efficiency.png`` (evaluation success rate and the
-moving average of the training return vs. training episodes, one column per environment, mean over seeds with a
-min-max band) and ``summary.md`` (the summary as a Markdown table) are written from the per-run files. ``--jobs`` runs
-train in parallel processes; each uses one torch thread. ``--launcher ray`` runs them as Ray tasks on a Ray cluster
-(``--address``; docs/cluster.md).
+Resumable: each run writes ``<algo>__<env>__seed<k>.json`` into ``--out`` when it finishes (while it trains it keeps
+a checkpoint after each evaluation in ``<file>.checkpoint/`` beside it, and a run that was stopped goes on from there
+when the command runs again); a run whose file exists with the same settings is not rerun (``--force`` reruns it),
+one with other settings is rerun. The settings compared are the command-line ones: after editing a bundled
+configuration (``zoo_configs/*.yml``), pass ``--force`` or delete the affected files. ``--plot-only`` trains nothing
+and summarizes the per-run files in ``--out`` of the runs asked for. ``summary.json`` (also printed on stdout) and
+the figure ``sample_efficiency.png`` (evaluation success rate and the moving average of the training return vs.
+training episodes, one column per environment, mean over seeds with a min-max band) and ``summary.md`` (the summary
+as a Markdown table) are written from the per-run files. ``--jobs`` runs train in parallel processes; each uses one
+torch thread. ``--launcher ray`` runs them as Ray tasks on a Ray cluster (``--address``; docs/cluster.md).
 
     # a quick look
     python benchmarks/sample_efficiency.py --algos pip-perfect sac --envs ContinuousGridWorld-v0 --episodes 50 --seeds 1

@@ -43,13 +43,15 @@ environment, as this suite does: 100k steps are 200 episodes. They appear as ref
 dashed lines in the figures. The targets of PIP (:data:`TARGETS` in steps, :data:`EPISODE_TARGETS` in episodes on
 the paper's two tasks) are checked in ``summary.md``.
 
-Resumable: each run writes ``<algo>__<task>__seed<k>.json`` into ``--out`` when it finishes; a run whose file exists
-with the same settings is not rerun (``--force`` reruns it), one with other settings is rerun. ``--plot-only`` trains
-nothing. ``summary.json`` (also printed on stdout), ``summary.md`` (one table per task, the reference rows and the
-targets) and one figure per task (``<task>.png``: evaluation return vs. environment steps, mean over seeds with a
-min-max band) are written from the per-run files. ``--steps-scale`` multiplies every step count (budgets, evaluation
-periods, the steps of targets and anchors in the tables) for smoke tests. ``--jobs`` runs train in parallel
-processes, one torch thread each; ``--launcher ray`` runs them as Ray tasks (``--address``; docs/cluster.md).
+Resumable: each run writes ``<algo>__<task>__seed<k>.json`` into ``--out`` when it finishes (while it trains it keeps
+a checkpoint after each evaluation in ``<file>.checkpoint/`` beside it, and a run that was stopped goes on from there
+when the command runs again); a run whose file exists with the same settings is not rerun (``--force`` reruns it),
+one with other settings is rerun. ``--plot-only`` trains nothing. ``summary.json`` (also printed on stdout),
+``summary.md`` (one table per task, the reference rows and the targets) and one figure per task (``<task>.png``:
+evaluation return vs. environment steps, mean over seeds with a min-max band) are written from the per-run files.
+``--steps-scale`` multiplies every step count (budgets, evaluation periods, the steps of targets and anchors in the
+tables) for smoke tests. ``--jobs`` runs train in parallel processes, one torch thread each; ``--launcher ray`` runs
+them as Ray tasks (``--address``; docs/cluster.md).
 
     # a smoke test: every run a few hundred steps, one evaluation episode
     python benchmarks/task_suite.py --tasks Pendulum-v1 DMCPendulumSwingup-v0 --algos pip sac --steps-scale 0.002 \\

@@ -12,6 +12,7 @@ and tables. ``sb3-pip reproduce`` (:mod:`sb3_pip.reproduce`), ``benchmarks/sampl
 - the trainers: :mod:`~sb3_pip.experiments.training` (in-process, the model built from rl-zoo-style YAML by
   :mod:`~sb3_pip.experiments.hyperparams`, evaluated by :mod:`~sb3_pip.experiments.evaluation`) and
   :mod:`~sb3_pip.experiments.zoo_runs` (an ``sb3-pip train`` subprocess);
+- :mod:`~sb3_pip.experiments.checkpoints`: an in-process run's checkpoints, from which a stopped run goes on;
 - :mod:`~sb3_pip.experiments.envs`: each environment's evaluation mode;
 - :mod:`~sb3_pip.experiments.stats`, :mod:`~sb3_pip.experiments.plots`, :mod:`~sb3_pip.experiments.tables`:
   interquartile means with bootstrap intervals, moving averages and episodes to a threshold; band plots; Markdown and

@@ -6,6 +6,7 @@ every evaluation point, on each environment's evaluation mode, with the success 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -120,13 +121,40 @@ class _EvalCallback(BaseCallback):
         self.evals: list[dict[str, Any]] = []
         #: ``info["is_success"]`` at the end of each training episode (``None`` where it is missing)
         self.successes: list[bool | None] = []
+        #: called (without arguments) at the first start of a rollout after an evaluation where the last step ended the
+        #: episode of every environment, i.e. after the updates that followed it: the trainer saves a checkpoint there
+        self.on_checkpoint: Callable[[], None] | None = None
+        self._checkpoint_due = False
+        self._episodes_ended = False
+        #: the steps (``num_timesteps``) at which the run was taken up from a checkpoint
+        self.resumed_at: list[int] = []
 
     def _count_episodes(self) -> None:
         """Count the training episodes that ended at this step and record their success flags."""
-        for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+        dones = self.locals["dones"]
+        for done, info in zip(dones, self.locals["infos"], strict=True):
             if done:
                 self.episodes += 1
                 self.successes.append(bool(info["is_success"]) if "is_success" in info else None)
+        self._episodes_ended = bool(np.all(dones))
+
+    def _evaluated(self) -> None:
+        """After an evaluation: a checkpoint is due (where the trainer asks for them)."""
+        self._checkpoint_due = self.on_checkpoint is not None
+
+    def _on_rollout_start(self) -> None:
+        if self._checkpoint_due and self._episodes_ended and self.on_checkpoint is not None:
+            self._checkpoint_due = False
+            self.on_checkpoint()
+
+    def state_dict(self) -> dict[str, Any]:
+        """What a resumed run needs of the callback (JSON-serializable): its counts and evaluations so far."""
+        return {"episodes": self.episodes, "evals": self.evals, "successes": self.successes, "resumed_at": self.resumed_at}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Go on from a :meth:`state_dict`."""
+        self.episodes, self.evals, self.successes = int(state["episodes"]), list(state["evals"]), list(state["successes"])
+        self.resumed_at = list(state["resumed_at"])
 
 
 class EpisodeEvalCallback(_EvalCallback):
@@ -160,6 +188,7 @@ class EpisodeEvalCallback(_EvalCallback):
                 eval_s=round(time.perf_counter() - start, 2),
             )
         )
+        self._evaluated()
 
     def _on_step(self) -> bool:
         if self.finished:
@@ -175,6 +204,14 @@ class EpisodeEvalCallback(_EvalCallback):
     def _on_rollout_start(self) -> None:
         if self.pending:
             self._evaluate()
+        super()._on_rollout_start()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "pending": self.pending, "finished": self.finished}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.pending, self.finished = bool(state["pending"]), bool(state["finished"])
 
     def _on_training_end(self) -> None:
         if self.pending:
@@ -216,6 +253,7 @@ class StepEvalCallback(_EvalCallback):
                 eval_s=round(time.perf_counter() - start, 2),
             )
         )
+        self._evaluated()
 
     def _on_step(self) -> bool:
         if self.num_timesteps > self.steps:
@@ -230,3 +268,10 @@ class StepEvalCallback(_EvalCallback):
     def _on_training_end(self) -> None:
         if not self.evals or self.evals[-1]["step"] < self.steps:
             self._evaluate(min(self.steps, int(self.num_timesteps)))
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "next_eval": self.next_eval}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.next_eval = int(state["next_eval"])

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_pip.experiments.checkpoints import RunCheckpoints
 from sb3_pip.experiments.launcher import Launcher, Outcome
 from sb3_pip.experiments.processes import terminate_on_signals
 from sb3_pip.experiments.records import load_record, write_json
@@ -68,7 +69,9 @@ def plan(specs: Sequence[RunSpec], force: bool = False) -> Plan:
 
 def execute(spec: RunSpec) -> dict[str, Any]:
     """
-    Train one run with its trainer and write its record (its settings and what the trainer returned) to its result file.
+    Train one run with its trainer and write its record (its settings and what the trainer returned) to its result file,
+    then remove the run's checkpoints (an ``"sb3"`` run that was stopped goes on from its last one when it is executed
+    again: :mod:`~sb3_pip.experiments.checkpoints`).
 
     :param spec: the run
     :return: the record
@@ -77,6 +80,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     record = {**spec.identity(), **trainer.train(spec)}
     spec.result_file.parent.mkdir(parents=True, exist_ok=True)
     write_json(spec.result_file, record)
+    RunCheckpoints(spec.checkpoint_folder, {}).remove()  # the run is done
     return record
 
 
@@ -132,6 +136,9 @@ def reuse_or_run(
         and the outcomes of those that failed
     """
     runs = plan(specs, force=force)
+    if force and not plot_only:  # from the first step, not from a checkpoint
+        for spec in specs:
+            RunCheckpoints(spec.checkpoint_folder, {}).remove()
     records = [record for _, record in runs.reused]
     if plot_only:  # whatever settings the files have
         records += [record for _, record in runs.conflicts]

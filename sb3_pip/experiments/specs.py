@@ -107,6 +107,12 @@ class RunSpec:
         return self.result_file.parent
 
     @property
+    def checkpoint_folder(self) -> Path:
+        """Where an ``"sb3"`` run keeps its checkpoints while it trains (:mod:`~sb3_pip.experiments.checkpoints`):
+        ``<result file's name without .json>.checkpoint`` beside the result file."""
+        return self.result_file.with_name(f"{self.result_file.stem}.checkpoint")
+
+    @property
     def log_file(self) -> Path | None:
         """The run's output (``train.log`` of a ``"zoo"`` run; an ``"sb3"`` run writes to the launcher's streams)."""
         return self.folder / "train.log" if self.trainer == "zoo" else None

@@ -44,23 +44,66 @@ def build_model(config: AlgoConfig, env_id: str, env: Any, seed: int, device: st
 
 
 def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tuple[Any, Any, Any, float]:
-    """Build the run's monitored environment, evaluation environment and model (one torch thread), then learn
-    ``total_timesteps`` with ``make_callback(eval_env)``: ``(env, model, callback, training seconds)``."""
+    """Build the run's monitored environment, evaluation environment and model (one torch thread), or take them up
+    from the run's last checkpoint (:func:`resume`), then learn up to ``total_timesteps`` with ``make_callback(eval_env)``,
+    saving a checkpoint after each evaluation: ``(env, model, callback, training seconds)``."""
     import gymnasium as gym
     import sparse_envs  # noqa: F401  (registers the environments)
     import torch as th
     from stable_baselines3.common.monitor import Monitor
 
+    from sb3_pip.experiments.checkpoints import RunCheckpoints
     from sb3_pip.experiments.evaluation import make_eval_env
 
     th.set_num_threads(1)
     env = Monitor(gym.make(spec.env_id))
-    eval_env = make_eval_env(spec.env_id, spec.seed)
-    model = build_model(spec.config, spec.env_id, env, spec.seed, spec.device)
-    callback = make_callback(eval_env)
+    callback = make_callback(make_eval_env(spec.env_id, spec.seed))
+    checkpoints = RunCheckpoints(spec.checkpoint_folder, spec.identity())
+    model, seconds_before = resume(spec, checkpoints, env, callback)
+    if model is None:
+        model = build_model(spec.config, spec.env_id, env, spec.seed, spec.device)
     start = time.perf_counter()
-    model.learn(total_timesteps, callback=callback)
-    return env, model, callback, time.perf_counter() - start
+
+    def save_checkpoint() -> None:
+        train_s = seconds_before + time.perf_counter() - start
+        checkpoints.save(model, {"callback": callback.state_dict(), "monitor": _monitor_state(env), "train_s": train_s})
+
+    callback.on_checkpoint = save_checkpoint
+    resumed = model.num_timesteps > 0
+    model.learn(max(total_timesteps - model.num_timesteps, 0), callback=callback, reset_num_timesteps=not resumed)
+    return env, model, callback, seconds_before + time.perf_counter() - start
+
+
+def _monitor_state(env: Any) -> dict[str, Any]:
+    """The finished training episodes of a ``Monitor``, for a checkpoint."""
+    return {"returns": env.episode_returns, "lengths": env.episode_lengths, "times": env.episode_times}
+
+
+def resume(spec: RunSpec, checkpoints: Any, env: Any, callback: Any) -> tuple[Any, float]:
+    """
+    Take a run up from its last checkpoint, if it has one with its settings: the model loaded on ``env`` with its
+    replay buffer, seeded again from the run's seed and the checkpoint's step; the callback's evaluations and counts and
+    the ``Monitor``'s finished episodes as they were.
+
+    :param spec: the run
+    :param checkpoints: its :class:`~sb3_pip.experiments.checkpoints.RunCheckpoints`
+    :param env: the run's new monitored training environment
+    :param callback: the run's new evaluation callback
+    :return: the model and the training seconds before the checkpoint, or ``(None, 0.0)`` without a checkpoint
+    """
+    found = checkpoints.latest()
+    if found is None:
+        return None, 0.0
+    folder, state = found
+    model = algorithm_class(spec.config.algo).load(folder / "model.zip", env=env, device=spec.device)
+    model.load_replay_buffer(folder / "replay_buffer.pkl")
+    model.set_random_seed(spec.seed + int(state["num_timesteps"]))
+    callback.load_state_dict(state["callback"])
+    callback.resumed_at.append(int(state["num_timesteps"]))
+    monitor = state["monitor"]
+    env.episode_returns, env.episode_lengths, env.episode_times = monitor["returns"], monitor["lengths"], monitor["times"]
+    env.total_steps = int(sum(monitor["lengths"]))
+    return model, float(state["train_s"])
 
 
 def _record(env: Any, model: Any, callback: Any, episodes: int, train_s: float) -> dict[str, Any]:
@@ -74,6 +117,7 @@ def _record(env: Any, model: Any, callback: Any, episodes: int, train_s: float) 
         "train_successes": callback.successes[:episodes],
         "wall_clock_s": round(train_s, 1),
         "eval_wall_clock_s": round(sum(e["eval_s"] for e in callback.evals), 1),
+        **({"resumed_at": callback.resumed_at} if callback.resumed_at else {}),
     }
 
 
