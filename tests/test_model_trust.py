@@ -606,6 +606,9 @@ def test_trainer_on_its_own(tmp_path):
     with pytest.raises(ValueError, match=r"setting\(s\) epoch: the settings are epochs, batch_size"):
         DynamicsTrainer(model, epoch=3)  # a typo is named, with the settings there are
     assert DynamicsTrainer(model, epochs=3).schedule == FitSchedule(epochs=3)
+    assert DynamicsTrainer(model, schedule=FitSchedule(patience=2)).schedule == FitSchedule(patience=2)
+    with pytest.raises(ValueError, match="not both"):
+        DynamicsTrainer(model, schedule=FitSchedule(), epochs=3)
     with pytest.raises(ValueError, match="dynamics_batch_size"):
         FitSchedule.checked(prefix="dynamics_", batch_size=0)
     with pytest.raises(ValueError, match="action_space"):

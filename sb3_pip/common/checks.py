@@ -23,6 +23,7 @@ __all__ = [
     "check_learning_rate",
     "check_real",
     "in_range",
+    "non_finite_rows",
 ]
 
 
@@ -160,6 +161,12 @@ def check_keywords(cls: Any, kwargs: Mapping[str, Any], name: str, supplied: Ite
             f"{name} has {', '.join(map(repr, unknown))}, which {cls.__name__} takes no argument of: its arguments "
             f"are {', '.join(valid)}."
         )
+
+
+def non_finite_rows(data: th.Tensor) -> list[int]:
+    """The rows of a batch ``(n, ...)`` that hold a NaN or an infinite value (empty where every value is finite)."""
+    finite = th.isfinite(data.reshape(len(data), -1)).all(dim=1)
+    return [] if bool(finite.all()) else (~finite).nonzero().flatten().tolist()
 
 
 def build_with(cls: Any, name: str, *args: Any, **kwargs: Any) -> Any:

@@ -404,9 +404,9 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
             actions, buffer_actions = super()._sample_action(learning_starts, action_noise, n_envs)
         finally:
             self._last_obs = last_obs
-        random_actions = np.stack([self.action_space.sample() for _ in range(n_envs)])
-        actions[stuck] = random_actions[stuck]
-        buffer_actions[stuck] = self.policy.scale_action(random_actions[stuck])
+        random_actions = np.stack([self.action_space.sample() for _ in range(int(stuck.sum()))])
+        actions[stuck] = random_actions
+        buffer_actions[stuck] = self.policy.scale_action(random_actions)
         return actions, buffer_actions
 
     def _store_transition(

@@ -15,7 +15,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_pip.common.checks import check_activation, check_kwargs
+from sb3_pip.common.checks import check_activation, check_kwargs, non_finite_rows
 from sb3_pip.common.files import write_atomically
 
 
@@ -230,9 +230,8 @@ class ValueCriticPolicy(BasePolicy):
     def check_finite_observations(self, obs: th.Tensor, why: str) -> None:
         """A ``ValueError`` naming the rows of a batch of observations ``(n, obs_dim)`` that hold a NaN or infinite
         value (``why``: why an action needs a finite observation)."""
-        finite = th.isfinite(obs.reshape(len(obs), -1)).all(dim=1)
-        if not bool(finite.all()):
-            rows = (~finite).nonzero().flatten().tolist()[:8]
+        rows = non_finite_rows(obs)[:8]
+        if rows:
             raise ValueError(
                 f"{self.space_reasons[0]} got non-finite observations (NaN or inf) in row(s) {rows}: {why}, so it "
                 "must be finite."

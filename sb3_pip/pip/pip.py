@@ -200,7 +200,6 @@ class PIP(ValueCriticAlgorithm):
                 "optimize_memory_usage=True does not keep next observations at episode ends, which the learned "
                 "dynamics model is fitted on: set optimize_memory_usage=False."
             )
-        FitSchedule.checked(prefix="dynamics_", **self._dynamics_settings())
         check_real(self.dynamics_learning_rate, "dynamics_learning_rate", 0.0, low_open=True, hint=": e.g. 1e-3")
         check_bool(self.reward_model, "reward_model")
         if self.action_noise is not None and not isinstance(self.action_noise, ActionNoise):
@@ -235,6 +234,7 @@ class PIP(ValueCriticAlgorithm):
 
     def _setup_model(self) -> None:
         self._check_arguments()
+        schedule = FitSchedule.checked(prefix="dynamics_", **self._dynamics_settings())
         self._default_features_kwargs()
         if self._dynamics_is_learned() and "angle_pairs" not in self.dynamics_kwargs:
             # the environment's angle-like observation pairs stay on their circle (stored, so saved)
@@ -258,8 +258,8 @@ class PIP(ValueCriticAlgorithm):
             self.policy_kwargs = user_policy_kwargs
         self.policy.update_progress(self._current_progress_remaining)
         if self.policy.dynamics_is_trainable:
-            settings = self._dynamics_settings()
-            self.dynamics_trainer = DynamicsTrainer(dynamics, self.policy.dynamics_optimizer, self.action_space, **settings)
+            optimizer = self.policy.dynamics_optimizer
+            self.dynamics_trainer = DynamicsTrainer(dynamics, optimizer, self.action_space, schedule=schedule)
             # load(): files written before the trainer existed hold its counter as `_last_dynamics_update`
             self.dynamics_trainer.last_update = self.__dict__.pop("_last_dynamics_update", 0)
         if self.intrinsic_reward > 0:

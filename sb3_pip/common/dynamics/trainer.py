@@ -16,7 +16,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import Logger
 from torch import nn
 
-from sb3_pip.common.checks import check_int_arg, check_real
+from sb3_pip.common.checks import check_int_arg, check_real, non_finite_rows
 from sb3_pip.common.dynamics.base import is_ensemble, n_members
 
 #: fractional parts of ``i * (golden ratio - 1)`` are evenly spread over [0, 1) for every prefix of ``i = 0, 1, ...``
@@ -72,9 +72,9 @@ def check_finite_transitions(obs: th.Tensor, action: th.Tensor, next_obs: th.Ten
     """A ``ValueError`` naming the first of ``obs``, ``action``, ``next_obs`` that holds a NaN or infinite value (and
     its row): a fit on it would make every weight of the model NaN."""
     for name, data in (("observations", obs), ("actions", action), ("next observations", next_obs)):
-        finite = th.isfinite(data).reshape(len(data), -1).all(dim=1)
-        if not bool(finite.all()):
-            row = int((~finite).nonzero()[0, 0])
+        rows = non_finite_rows(data)
+        if rows:
+            row = rows[0]
             raise ValueError(
                 f"The dynamics model's training data holds non-finite {name} (row {row} of {len(data)}: "
                 f"{data[row].tolist()}): a fit on them would make its weights NaN. Remove them from the data (PIP "
@@ -169,6 +169,7 @@ class DynamicsTrainer:
     :param action_space: the environment's action space, to unscale replay-buffer actions (:meth:`pretrain`,
         :meth:`train_online`)
     :param learning_rate: learning rate of the Adam optimizer made when ``optimizer`` is ``None``
+    :param schedule: the fit settings as a :class:`FitSchedule` already checked (instead of ``settings``)
     :param settings: the :class:`FitSchedule` by keyword (``epochs``, ``batch_size``, ``validation_fraction``,
         ``train_freq``, ``gradient_steps``, ``patience``, ``validation_interval``), checked; kept as :attr:`schedule`
     """
@@ -179,9 +180,12 @@ class DynamicsTrainer:
         optimizer: th.optim.Optimizer | None = None,
         action_space: spaces.Box | None = None,
         learning_rate: float = 1e-3,
+        schedule: FitSchedule | None = None,
         **settings: Any,
     ) -> None:
-        self.schedule = FitSchedule.checked(**settings)
+        if schedule is not None and settings:
+            raise ValueError(f"Give the fit settings as schedule or by keyword, not both (got {', '.join(settings)}).")
+        self.schedule = FitSchedule.checked(**settings) if schedule is None else schedule
         self.model = model
         if optimizer is None:
             check_real(learning_rate, "learning_rate", 0.0, low_open=True, hint=": e.g. 1e-3")
