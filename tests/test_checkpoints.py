@@ -53,19 +53,24 @@ def stop_after_checkpoints(monkeypatch):
     monkeypatch.setattr(RunCheckpoints, "save", save)
 
 
-@pytest.mark.parametrize("algo", ["sac", "pip"])
-def test_a_stopped_run_goes_on_from_its_last_checkpoint(tmp_path, algo, stop_after_checkpoints, monkeypatch):
-    spec = _spec(tmp_path, algo)
-    stop_after_checkpoints(1)
+def _stopped(spec, stop_after_checkpoints, monkeypatch, n=1):
+    """Execute ``spec`` until it is stopped right after its ``n``-th checkpoint; the saves are as they were after it."""
+    stop_after_checkpoints(n)
     with pytest.raises(_Stopped):
         execute(spec)
+    monkeypatch.undo()
     assert not spec.result_file.exists()
+    return spec
+
+
+@pytest.mark.parametrize("algo", ["sac", "pip"])
+def test_a_stopped_run_goes_on_from_its_last_checkpoint(tmp_path, algo, stop_after_checkpoints, monkeypatch):
+    spec = _stopped(_spec(tmp_path, algo), stop_after_checkpoints, monkeypatch)
     (checkpoint,) = spec.checkpoint_folder.iterdir()
     state = json.loads((checkpoint / STATE_FILE).read_text())
     assert state["num_timesteps"] == 200 and [e["step"] for e in state["callback"]["evals"]] == [200]
     assert len(state["monitor"]["returns"]) == 1  # the episode that ended at the evaluation
 
-    monkeypatch.undo()
     record = execute(spec)
     assert record["resumed_at"] == [200]
     assert [e["step"] for e in record["evals"]] == [200, 400, 600]
@@ -77,11 +82,7 @@ def test_a_stopped_run_goes_on_from_its_last_checkpoint(tmp_path, algo, stop_aft
 
 
 def test_an_episode_budget_resumes_too(tmp_path, stop_after_checkpoints, monkeypatch):
-    spec = _spec(tmp_path, episodes=3, eval_every=1)
-    stop_after_checkpoints(2)
-    with pytest.raises(_Stopped):
-        execute(spec)
-    monkeypatch.undo()
+    spec = _stopped(_spec(tmp_path, episodes=3, eval_every=1), stop_after_checkpoints, monkeypatch, n=2)
     record = execute(spec)
     assert record["resumed_at"] == [400]
     assert [e["episode"] for e in record["evals"]] == [1, 2, 3]
@@ -95,11 +96,7 @@ def test_a_run_without_a_stop_saves_checkpoints_and_leaves_none(tmp_path):
 
 
 def test_checkpoints_of_other_settings_or_half_written_are_not_resumed(tmp_path, stop_after_checkpoints, monkeypatch):
-    spec = _spec(tmp_path)
-    stop_after_checkpoints(1)
-    with pytest.raises(_Stopped):
-        execute(spec)
-    monkeypatch.undo()
+    spec = _stopped(_spec(tmp_path), stop_after_checkpoints, monkeypatch)
     (checkpoint,) = spec.checkpoint_folder.iterdir()
     # a newer checkpoint whose writer was stopped before its state: the complete one is taken
     (spec.checkpoint_folder / "step000000000999").mkdir()
@@ -113,10 +110,6 @@ def test_checkpoints_of_other_settings_or_half_written_are_not_resumed(tmp_path,
 
 
 def test_force_starts_from_the_first_step(tmp_path, stop_after_checkpoints, monkeypatch):
-    spec = _spec(tmp_path)
-    stop_after_checkpoints(1)
-    with pytest.raises(_Stopped):
-        execute(spec)
-    monkeypatch.undo()
+    spec = _stopped(_spec(tmp_path), stop_after_checkpoints, monkeypatch)
     records, *_ = reuse_or_run([spec], LocalLauncher(jobs=1), force=True, log=lambda line: None)
     assert "resumed_at" not in records[0]
