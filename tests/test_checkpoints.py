@@ -89,10 +89,13 @@ def test_an_episode_budget_resumes_too(tmp_path, stop_after_checkpoints, monkeyp
     assert record["episodes_done"] == len(record["train_returns"]) == 3
 
 
-def test_a_run_without_a_stop_saves_checkpoints_and_leaves_none(tmp_path):
+def test_a_run_without_a_stop_saves_checkpoints_and_leaves_none(tmp_path, capsys):
     spec = _spec(tmp_path)
     record = execute(spec)
     assert "resumed_at" not in record and not spec.checkpoint_folder.exists()
+    progress = capsys.readouterr().err
+    assert "sac Pendulum-v1 seed 0: 200 steps in " in progress and "400 steps" in progress  # one line per checkpoint
+    assert progress.count("checkpoint saved") == 2
 
 
 def test_checkpoints_of_other_settings_or_half_written_are_not_resumed(tmp_path, stop_after_checkpoints, monkeypatch):

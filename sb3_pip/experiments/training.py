@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any
 
@@ -67,6 +68,13 @@ def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tupl
     def save_checkpoint() -> None:
         train_s = seconds_before + time.perf_counter() - start
         checkpoints.save(model, {"callback": callback.state_dict(), "monitor": _monitor_state(env), "train_s": train_s})
+        last = callback.evals[-1]
+        print(
+            f"{spec.name}: {model.num_timesteps:,} steps in {train_s:.0f} s, evaluation return {last['mean_return']:.1f}; "
+            f"checkpoint saved",
+            file=sys.stderr,
+            flush=True,
+        )
 
     callback.on_checkpoint = save_checkpoint
     resumed = model.num_timesteps > 0
