@@ -21,6 +21,8 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from sb3_pip.experiments.records import write_json
+
 #: The file of a checkpoint that says it is complete (written last).
 STATE_FILE = "state.json"
 
@@ -54,9 +56,7 @@ class RunCheckpoints:
         model.save(target / "model.zip")
         model.save_replay_buffer(target / "replay_buffer.pkl")
         state = {"identity": self.identity, "num_timesteps": int(model.num_timesteps), **state}
-        tmp = target / f"{STATE_FILE}.tmp"
-        tmp.write_text(json.dumps(state) + "\n", encoding="utf-8")
-        tmp.replace(target / STATE_FILE)
+        write_json(target / STATE_FILE, state)  # last, and whole or not at all
         for older in self.folder.iterdir():
             if older != target and older.is_dir():
                 shutil.rmtree(older, ignore_errors=True)
