@@ -124,7 +124,7 @@ class _EvalCallback(BaseCallback):
         #: called (without arguments) at the first start of a rollout after an evaluation where the last step ended the
         #: episode of every environment, i.e. after the updates that followed it: the trainer saves a checkpoint there
         self.on_checkpoint: Callable[[], None] | None = None
-        self._checkpoint_due = False
+        self._evaluated_since_checkpoint = False
         self._episodes_ended = False
         #: the steps (``num_timesteps``) at which the run was taken up from a checkpoint
         self.resumed_at: list[int] = []
@@ -139,12 +139,12 @@ class _EvalCallback(BaseCallback):
         self._episodes_ended = bool(np.all(dones))
 
     def _evaluated(self) -> None:
-        """After an evaluation: a checkpoint is due (where the trainer asks for them)."""
-        self._checkpoint_due = self.on_checkpoint is not None
+        """After an evaluation: the next checkpoint is due."""
+        self._evaluated_since_checkpoint = True
 
     def _on_rollout_start(self) -> None:
-        if self._checkpoint_due and self._episodes_ended and self.on_checkpoint is not None:
-            self._checkpoint_due = False
+        if self.on_checkpoint is not None and self._evaluated_since_checkpoint and self._episodes_ended:
+            self._evaluated_since_checkpoint = False
             self.on_checkpoint()
 
     def state_dict(self) -> dict[str, Any]:
