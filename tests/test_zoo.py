@@ -321,6 +321,8 @@ def test_measured_pip_configuration():
     assert pendulum["policy_kwargs"]["planner_kwargs"] == TABLE_I[PENDULUM]["pso"]
     mountain_car = _config("pip", "MountainCarContinuous-v0")  # PIP's defaults and an intrinsic reward
     assert mountain_car == {"n_timesteps": 20000, "policy": "MlpPolicy", "intrinsic_reward": 1.0}
+    swingup = _config("pip", "DMCPendulumSwingup-v0")  # a tenth of that, below the task's reward of up to 1 a step
+    assert swingup == {"n_timesteps": 100000, "policy": "MlpPolicy", "intrinsic_reward": 0.1}
 
 
 def test_pip_sampler_and_converter():

@@ -62,3 +62,14 @@ MountainCarContinuous-v0:
   # found. With intrinsic_reward the critic also learns the novelty of each next state (random network distillation),
   # so plans that swing the car further than before score higher (benchmarks/exploration.py; docs/results.md)
   intrinsic_reward: 1.0
+
+DMCPendulumSwingup-v0:
+  n_timesteps: 100000
+  policy: MlpPolicy
+  # PIP's defaults plus a small intrinsic reward. From starts at rest near the bottom on one side, the swing-up needs
+  # several pumping swings, further ahead than a 5-step plan sees; with the defaults the planner failed there in
+  # training as in evaluation, so the replay buffer held few swing-ups from such starts for the critic to learn from.
+  # The novelty bonus (random network distillation) raises the value of states not seen before, so plans swing
+  # further. Its weight is a tenth of MountainCarContinuous-v0's: the task pays up to 1 a step, and a bonus as large
+  # as that drowned cartpole-swingup_sparse's reward (docs/task_suite.md)
+  intrinsic_reward: 0.1
