@@ -266,7 +266,9 @@ def test_bundled_configs_are_shipped_and_numeric():
     for algo in BUNDLED_CONFIGS:
         assert config_path(algo) == REPO / "zoo_configs" / f"{algo}.yml"  # editable install: the repository's files
         config = yaml.safe_load(config_path(algo).read_text())
-        assert set(config) == ({GRID, PENDULUM, "MountainCarContinuous-v0"} if algo == "pip" else {GRID, PENDULUM})
+        assert set(config) == (
+            {GRID, PENDULUM, "MountainCarContinuous-v0", "DMCPendulumSwingup-v0"} if algo == "pip" else {GRID, PENDULUM}
+        )
         for hyperparams in config.values():
             for key, value in hyperparams.items():
                 if key not in ("policy", "policy_kwargs", "noise_type", "dynamics_model", "train_freq", "reward_model"):
