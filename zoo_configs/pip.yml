@@ -1,6 +1,7 @@
 # PIP (Planning-Integrated Policy) on the sparse-reward environments, with sb3-pip's settings, chosen with
-# benchmarks/sample_efficiency.py and, for MountainCarContinuous-v0, benchmarks/exploration.py (the measurements are
-# in docs/results.md). The paper's Table I is `pip_paper.yml`.
+# benchmarks/sample_efficiency.py, for MountainCarContinuous-v0 benchmarks/exploration.py, and for
+# DMCPendulumSwingup-v0 benchmarks/task_suite.py (the measurements are in docs/results.md and docs/task_suite.md).
+# The paper's Table I is `pip_paper.yml`.
 # Used by `sb3-pip train --algo pip` unless -conf/--conf-file is given; override single values with
 # `--hyperparams key:value` (rl-zoo replaces a whole `policy_kwargs`, so repeat all of it when changing it).
 # `policy_kwargs` is a Python expression; `sb3-pip train` evaluates it with sb3-pip's names (RBFFeaturesExtractor,
