@@ -13,6 +13,7 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 from torch.nn import functional as F
 
@@ -363,6 +364,24 @@ def test_reward_model_objective_equals_the_formula():
     with th.no_grad():
         states = paper.policy.imagine(obs, plans)
         th.testing.assert_close(paper.policy.plan_values(obs, plans), 10.0 * states[..., 0] - states[..., 1])
+
+
+def test_reward_model_fit_step_regresses_on_the_environments_action_units():
+    """Replay actions are stored scaled to [-1, 1]; the reward model is fitted on (and plans with) the environment's."""
+    th.manual_seed(0)
+    obs_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    act_space = spaces.Box(0.0, 4.0, (1,), np.float32)  # scaled -1 -> 0, +1 -> 4
+    net = RewardModel(obs_space, act_space, net_arch=[32])
+    optimizer = th.optim.Adam(net.parameters(), lr=1e-2)
+    scaled = th.rand(256, 1) * 2 - 1
+    obs, next_obs = th.rand(256, 2) * 2 - 1, th.rand(256, 2) * 2 - 1
+    env_actions = (scaled + 1) * 2.0
+    batch = ReplayBufferSamples(obs, scaled, next_obs, th.zeros(256, 1), (env_actions - 2.0).square())
+    losses = [net.fit_step(optimizer, batch) for _ in range(300)]
+    assert losses[-1] < 0.05 * losses[0]
+    with th.no_grad():  # the fitted reward is (a - 2)^2 in the environment's units, not (a_scaled - 2)^2
+        predicted = net(obs[:8], th.full((8, 1), 2.0), next_obs[:8])
+    assert float(predicted.abs().max()) < 0.3
 
 
 def test_reward_model_learns_saves_and_loads(tmp_path):

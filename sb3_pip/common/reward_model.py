@@ -7,10 +7,13 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 from torch.nn import functional as F
 
 from sb3_pip.common.dynamics.base import BoxModule
+from sb3_pip.common.dynamics.trainer import unscale_actions
+from sb3_pip.common.value_critic import optimizer_step
 
 
 def _box_scaling(space: spaces.Box) -> tuple[th.Tensor, th.Tensor]:
@@ -63,6 +66,13 @@ class RewardModel(BoxModule):
     def loss(self, obs: th.Tensor, action: th.Tensor, next_obs: th.Tensor, reward: th.Tensor) -> th.Tensor:
         """Mean squared error against the observed rewards (``reward`` of shape ``(batch,)`` or ``(batch, 1)``)."""
         return F.mse_loss(self(obs, action, next_obs), reward.reshape(-1))
+
+    def fit_step(self, optimizer: th.optim.Optimizer, replay_data: ReplayBufferSamples) -> float:
+        """One regression step on a replay minibatch (whose actions are scaled to ``[-1, 1]`` as SB3 stores them:
+        they go back to the environment's units first); the loss before the step."""
+        actions = unscale_actions(replay_data.actions, self.action_space)
+        loss = self.loss(replay_data.observations, actions, replay_data.next_observations, replay_data.rewards)
+        return optimizer_step(optimizer, loss, "reward model's loss")
 
     def constructor_kwargs(self) -> dict[str, Any]:
         return {**super().constructor_kwargs(), "net_arch": self.net_arch, "activation_fn": self.activation_fn}

@@ -24,11 +24,10 @@ from sb3_pip.common.dynamics import (
     DynamicsTrainer,
     FitSchedule,
     make_dynamics,
-    unscale_actions,
 )
 from sb3_pip.common.novelty import RNDNovelty, add_intrinsic_reward
 from sb3_pip.common.off_policy import ValueCriticAlgorithm, env_attr
-from sb3_pip.common.value_critic import optimizer_step, td0_critic_step
+from sb3_pip.common.value_critic import td0_critic_step
 from sb3_pip.pip.policies import MlpPolicy, PIPPolicy
 
 
@@ -323,13 +322,10 @@ class PIP(ValueCriticAlgorithm):
                 losses.append(td0_critic_step(critic, target, self.policy.optimizer, critic_data, self.gamma)[0])
                 # Target network: Polyak update every target_update_interval steps (when there is one)
                 self._update_target_network(critic, critic_target)
-            # Reward model: one regression step on the same minibatch (actions back in the environment's units)
+            # Reward model: one regression step on the same minibatch
             if reward_net is not None and reward_optimizer is not None:
                 with clock.phase("reward_model"):
-                    actions = unscale_actions(replay_data.actions, self.action_space)  # type: ignore[arg-type]
-                    obs, next_obs = replay_data.observations, replay_data.next_observations
-                    reward_loss = reward_net.loss(obs, actions, next_obs, replay_data.rewards)
-                    reward_losses.append(optimizer_step(reward_optimizer, reward_loss, "reward model's loss"))
+                    reward_losses.append(reward_net.fit_step(reward_optimizer, replay_data))
         self.policy.set_training_mode(False)
 
         # Dynamics model: an online update on the replay buffer, when one is due
