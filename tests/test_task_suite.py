@@ -161,6 +161,38 @@ def test_the_algorithms_build(suite):
     assert suite.algo_config("sac-zoo", "SparsePendulum-v0") == (None, None)
 
 
+TRIAL_CONFS = sorted((SCRIPT.parent / "configs").glob("*.yml"))
+
+
+@pytest.mark.parametrize("conf", TRIAL_CONFS, ids=lambda path: path.stem)
+def test_trial_configurations_build_pip_on_their_tasks(suite, conf):
+    """Each trial file of benchmarks/configs/ (``--pip-conf``) builds PIP on each of its tasks with the values it says,
+    at the suite's budget, and the task-suite page gives its command."""
+    import gymnasium as gym
+    import yaml
+
+    from sb3_pip import PIP
+    from sb3_pip.experiments.hyperparams import read_section
+    from sb3_pip.experiments.training import build_model
+
+    sections = yaml.safe_load(conf.read_text())
+    assert sections and set(sections) <= set(suite.TASKS), conf.name
+    for env_id, section in sections.items():
+        assert section["n_timesteps"] == suite.TASKS[env_id].steps, (conf.name, env_id)
+        config, name = suite.algo_config("pip", env_id, str(conf))
+        assert name == str(conf) and read_section(config.conf_file, env_id) == section
+        env = gym.make(env_id)
+        try:
+            model = build_model(config, env_id, env, seed=0)
+        finally:
+            env.close()
+        assert isinstance(model, PIP)
+        for key, value in section.items():
+            if key not in ("n_timesteps", "policy", "policy_kwargs"):
+                assert getattr(model, key) == value, (conf.name, key)
+    assert f"benchmarks/configs/{conf.name}" in (SCRIPT.parents[1] / "docs" / "task_suite.md").read_text()
+
+
 def test_pip_conf_gives_pip_its_sections_and_the_defaults_elsewhere(suite, tmp_path):
     import gymnasium as gym
 
