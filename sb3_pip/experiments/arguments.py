@@ -84,6 +84,20 @@ def add_output_arguments(parser: argparse.ArgumentParser, default_out: str, outp
     parser.add_argument("--plot-only", action="store_true", help=f"train nothing: {outputs} from the per-run files in --out")
 
 
+def add_threads_argument(parser: argparse.ArgumentParser) -> None:
+    """
+    ``--threads``: the torch threads each run trains with (default 1, as ``--jobs`` runs share the cores).
+
+    :param parser: the command's parser (of runs with the ``"sb3"`` trainer, which sets the thread count)
+    """
+    parser.add_argument(
+        "--threads",
+        type=positive(int),
+        default=1,
+        help="torch threads per run (default 1; more let one long run use the cores that --jobs would otherwise fill)",
+    )
+
+
 def add_launcher_arguments(parser: argparse.ArgumentParser) -> None:
     """
     Add ``--launcher local|ray`` and ``--address`` (the Ray cluster's) to a command that also has ``--jobs``.

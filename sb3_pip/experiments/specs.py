@@ -56,6 +56,8 @@ class RunSpec:
         record has these values (default: :meth:`default_settings`)
     :param steps: training environment steps (steps of the environment as the agent sees it), instead of ``episodes``
     :param eval_every_steps: environment steps between evaluations (with ``steps``)
+    :param threads: torch threads an ``"sb3"`` run trains with. Not one of its settings: a finished run is reused
+        whatever its thread count, though matrix products split over other thread counts may round differently
     """
 
     algo: str
@@ -71,6 +73,7 @@ class RunSpec:
     settings: dict[str, Any] | None = field(default=None, hash=False)
     steps: int | None = None
     eval_every_steps: int | None = None
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if self.trainer not in TRAINERS:
@@ -81,7 +84,7 @@ class RunSpec:
             raise ValueError(f"a run's budget is episodes and eval_every, or steps and eval_every_steps: {self.name}")
         if self.counts_steps and self.trainer != "sb3":
             raise ValueError(f"{self.name}: a budget in steps needs the 'sb3' trainer (the 'zoo' one counts episodes)")
-        for name in (*budget, "eval_episodes"):
+        for name in (*budget, "eval_episodes", "threads"):
             value = getattr(self, name)
             if value is None or value < 1:
                 raise ValueError(f"{name} must be at least 1, got {value}")

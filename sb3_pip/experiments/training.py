@@ -45,9 +45,9 @@ def build_model(config: AlgoConfig, env_id: str, env: Any, seed: int, device: st
 
 
 def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tuple[Any, Any, Any, float]:
-    """Build the run's monitored environment, evaluation environment and model (one torch thread), or take them up
-    from the run's last checkpoint (:func:`resume`), then learn up to ``total_timesteps`` with ``make_callback(eval_env)``,
-    saving a checkpoint after each evaluation: ``(env, model, callback, training seconds)``."""
+    """Build the run's monitored environment, evaluation environment and model (``spec.threads`` torch threads), or take
+    them up from the run's last checkpoint (:func:`resume`), then learn up to ``total_timesteps`` with
+    ``make_callback(eval_env)``, saving a checkpoint after each evaluation: ``(env, model, callback, training seconds)``."""
     import gymnasium as gym
     import sparse_envs  # noqa: F401  (registers the environments)
     import torch as th
@@ -56,7 +56,7 @@ def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tupl
     from sb3_pip.experiments.checkpoints import RunCheckpoints
     from sb3_pip.experiments.evaluation import make_eval_env
 
-    th.set_num_threads(1)
+    th.set_num_threads(spec.threads)
     env = Monitor(gym.make(spec.env_id))
     callback = make_callback(make_eval_env(spec.env_id, spec.seed))
     checkpoints = RunCheckpoints(spec.checkpoint_folder, spec.identity())
@@ -114,8 +114,9 @@ def resume(spec: RunSpec, checkpoints: Any, env: Any, callback: Any) -> tuple[An
     return model, float(state["train_s"])
 
 
-def _record(env: Any, model: Any, callback: Any, episodes: int, train_s: float) -> dict[str, Any]:
-    """What both budgets record of the first ``episodes`` training episodes and of the evaluations."""
+def _record(spec: RunSpec, env: Any, model: Any, callback: Any, episodes: int, train_s: float) -> dict[str, Any]:
+    """What both budgets record of the first ``episodes`` training episodes and of the evaluations (and the thread
+    count where it is not 1)."""
     return {
         "episodes_done": callback.episodes,
         "timesteps": int(model.num_timesteps),
@@ -126,12 +127,13 @@ def _record(env: Any, model: Any, callback: Any, episodes: int, train_s: float) 
         "wall_clock_s": round(train_s, 1),
         "eval_wall_clock_s": round(sum(e["eval_s"] for e in callback.evals), 1),
         **({"resumed_at": callback.resumed_at} if callback.resumed_at else {}),
+        **({"threads": spec.threads} if spec.threads != 1 else {}),
     }
 
 
 def train(spec: RunSpec) -> dict[str, Any]:
     """
-    Train and evaluate one run in this process (one torch thread): the environment monitored, evaluations by
+    Train and evaluate one run in this process (``spec.threads`` torch threads): the environment monitored, evaluations by
     :class:`~sb3_pip.experiments.evaluation.EpisodeEvalCallback`, which stops training after ``spec.episodes``, or
     for a budget in steps by :class:`~sb3_pip.experiments.evaluation.StepEvalCallback` (:func:`train_steps`).
 
@@ -149,7 +151,7 @@ def train(spec: RunSpec) -> dict[str, Any]:
 
     # two spare episodes: the callback stops training once the episodes are done
     env, model, callback, train_s = _train_with(spec, make_callback, (spec.episodes + 2) * max_episode_steps(spec.env_id))
-    return _record(env, model, callback, spec.episodes, train_s)
+    return _record(spec, env, model, callback, spec.episodes, train_s)
 
 
 def train_steps(spec: RunSpec) -> dict[str, Any]:
@@ -172,4 +174,5 @@ def train_steps(spec: RunSpec) -> dict[str, Any]:
         return StepEvalCallback(eval_env, steps, every, spec.eval_episodes)
 
     env, model, callback, train_s = _train_with(spec, make_callback, steps)
-    return {"steps_done": int(min(model.num_timesteps, steps)), **_record(env, model, callback, callback.episodes, train_s)}
+    record = _record(spec, env, model, callback, callback.episodes, train_s)
+    return {"steps_done": int(min(model.num_timesteps, steps)), **record}
