@@ -5,6 +5,7 @@ import csv
 import math
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -382,6 +383,17 @@ def test_reward_model_fit_step_regresses_on_the_environments_action_units():
     with th.no_grad():  # the fitted reward is (a - 2)^2 in the environment's units, not (a_scaled - 2)^2
         predicted = net(obs[:8], th.full((8, 1), 2.0), next_obs[:8])
     assert float(predicted.abs().max()) < 0.3
+
+
+def test_reward_model_scales_by_bounds_only_where_they_are_real():
+    """Bounded dimensions go to [-1, 1]; infinite and float32-max bounds leave the input as it is, without warnings."""
+    big = float(np.finfo(np.float32).max)
+    obs_space = spaces.Box(np.array([-2.0, -np.inf, -big]), np.array([4.0, np.inf, big]), dtype=np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        net = RewardModel(obs_space, spaces.Box(-1.0, 1.0, (1,), np.float32), net_arch=[8])
+    assert net.obs_center.tolist() == [1.0, 0.0, 0.0]
+    assert net.obs_half.tolist() == [3.0, 1.0, 1.0]
 
 
 def test_reward_model_learns_saves_and_loads(tmp_path):

@@ -13,15 +13,17 @@ from torch.nn import functional as F
 
 from sb3_pip.common.dynamics.base import BoxModule
 from sb3_pip.common.dynamics.trainer import unscale_actions
+from sb3_pip.common.features.rbf import HUGE_BOUND
 from sb3_pip.common.value_critic import optimizer_step
 
 
 def _box_scaling(space: spaces.Box) -> tuple[th.Tensor, th.Tensor]:
-    """Centre and half-width of the finite dimensions of a box (0 and 1 where a bound is infinite)."""
+    """Centre and half-width of the bounded dimensions of a box; 0 and 1 where a bound is infinite or beyond
+    ``HUGE_BOUND`` (a Box declared with float32-max bounds), whose inputs would otherwise shrink to nothing."""
     low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-    finite = np.isfinite(low) & np.isfinite(high) & (high > low)
-    center = np.where(finite, 0.5 * (low + high), 0.0)
-    half = np.where(finite, 0.5 * (high - low), 1.0)
+    bounded = (np.abs(low) <= HUGE_BOUND) & (np.abs(high) <= HUGE_BOUND) & (high > low)  # False for inf and NaN
+    low, high = np.where(bounded, low, -1.0), np.where(bounded, high, 1.0)
+    center, half = 0.5 * (low + high), 0.5 * (high - low)
     return th.as_tensor(center, dtype=th.float32), th.as_tensor(half, dtype=th.float32)
 
 
