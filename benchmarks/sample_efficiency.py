@@ -41,8 +41,8 @@ and summarizes the per-run files in ``--out`` of the runs asked for. ``summary.j
 the figure ``sample_efficiency.png`` (evaluation success rate and the moving average of the training return vs.
 training episodes, one column per environment, mean over seeds with a min-max band) and ``summary.md`` (the summary
 as a Markdown table) are written from the per-run files. ``--jobs`` runs train in parallel processes; each uses one
-torch thread (``--threads`` sets the count). ``--launcher ray`` runs them as Ray tasks on a Ray cluster (``--address``;
-docs/cluster.md).
+torch thread (``--threads`` sets the count; ``--keep-models`` saves each trained model beside its file).
+``--launcher ray`` runs them as Ray tasks on a Ray cluster (``--address``; docs/cluster.md).
 
     # a quick look
     python benchmarks/sample_efficiency.py --algos pip-perfect sac --envs ContinuousGridWorld-v0 --episodes 50 --seeds 1
@@ -67,7 +67,7 @@ from sb3_pip.experiments import AlgoConfig, RunResult, RunSpec, report, reuse_or
 from sb3_pip.experiments.arguments import (
     add_launcher_arguments,
     add_output_arguments,
-    add_threads_argument,
+    add_run_arguments,
     episodes_per_env,
     key_value,
     make_launcher,
@@ -130,6 +130,7 @@ def run_spec(args: argparse.Namespace, algo: str, env_id: str, seed: int, episod
     return RunSpec(
         algo, env_id, seed, episodes, args.eval_every, args.eval_episodes, algo_config(algo, pip_net_arch, pip_kwargs),
         run_file(args.out, algo, env_id, seed), device=args.device, settings=settings, threads=args.threads,
+        keep_model=args.keep_models,
     )  # fmt: skip
 
 
@@ -263,7 +264,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seeds", type=int, default=3, help="number of seeds, 0 .. N-1 (default 3)")
     parser.add_argument("--jobs", type=int, default=2, help="parallel processes with --launcher local (default 2)")
     add_launcher_arguments(parser)
-    add_threads_argument(parser)
+    add_run_arguments(parser)
     parser.add_argument("--eval-every", type=int, default=10, help="evaluate every N training episodes (default 10)")
     parser.add_argument("--eval-episodes", type=int, default=20, help="episodes per evaluation (default 20)")
     parser.add_argument("--threshold", type=float, default=0.9, help="success rate to reach (default 0.9)")

@@ -51,7 +51,8 @@ one with other settings is rerun. ``--plot-only`` trains nothing. ``summary.json
 evaluation return vs. environment steps, mean over seeds with a min-max band) are written from the per-run files.
 ``--steps-scale`` multiplies every step count (budgets, evaluation periods, the steps of targets and anchors in the
 tables) for smoke tests. ``--jobs`` runs train in parallel processes, one torch thread each (``--threads`` sets the
-count: a long run alone may use every core); ``--launcher ray`` runs them as Ray tasks (``--address``; docs/cluster.md).
+count: a long run alone may use every core; ``--keep-models`` saves each trained model beside its file);
+``--launcher ray`` runs them as Ray tasks (``--address``; docs/cluster.md).
 
     # a smoke test: every run a few hundred steps, one evaluation episode
     python benchmarks/task_suite.py --tasks Pendulum-v1 DMCPendulumSwingup-v0 --algos pip sac --steps-scale 0.002 \\
@@ -77,7 +78,7 @@ from sb3_pip.experiments import AlgoConfig, RunResult, RunSpec, report, reuse_or
 from sb3_pip.experiments.arguments import (
     add_launcher_arguments,
     add_output_arguments,
-    add_threads_argument,
+    add_run_arguments,
     make_launcher,
     positive,
 )
@@ -280,6 +281,7 @@ def build_specs(args: argparse.Namespace) -> tuple[list[RunSpec], list[str]]:
                 spec = RunSpec(
                     algo, env_id, seed, None, None, episodes, config, run_file(args.out, algo, env_id, seed),
                     device=args.device, settings=settings, steps=steps, eval_every_steps=every, threads=args.threads,
+                    keep_model=args.keep_models,
                 )  # fmt: skip
                 specs.append(spec)
     return specs, skipped
@@ -610,7 +612,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--jobs", type=positive(int), default=2, help="parallel processes with --launcher local (default 2)")
     add_launcher_arguments(parser)
-    add_threads_argument(parser)
+    add_run_arguments(parser)
     add_output_arguments(parser, DEFAULT_OUT, "summary and figures")
     return parser
 

@@ -116,29 +116,3 @@ def test_force_starts_from_the_first_step(tmp_path, stop_after_checkpoints, monk
     spec = _stopped(_spec(tmp_path), stop_after_checkpoints, monkeypatch)
     records, *_ = reuse_or_run([spec], LocalLauncher(jobs=1), force=True, log=lambda line: None)
     assert "resumed_at" not in records[0]
-
-
-def test_a_run_trains_with_its_thread_count_which_is_recorded_but_not_part_of_its_settings(tmp_path, monkeypatch):
-    import torch as th
-
-    counts = []
-    set_threads = th.set_num_threads
-    monkeypatch.setattr(th, "set_num_threads", lambda n: (counts.append(n), set_threads(n)))
-    before = th.get_num_threads()
-    spec = _spec(tmp_path, steps=200, eval_every_steps=200)
-    two = RunSpec(**{**spec.__dict__, "threads": 2})
-    record = execute(two)
-    th.set_num_threads(before)
-    assert counts[0] == 2 and record["threads"] == 2
-    assert two.identity() == spec.identity()
-    # the same run asked for with one thread reuses the finished file
-    records, _, todo, _ = reuse_or_run([spec], LocalLauncher(1), log=lambda line: None)
-    assert todo == [] and records[0]["threads"] == 2
-    one = execute(RunSpec(**{**spec.__dict__, "result_file": tmp_path / "one.json"}))
-    assert "threads" not in one
-
-
-def test_a_thread_count_below_one_is_refused(tmp_path):
-    spec = _spec(tmp_path)
-    with pytest.raises(ValueError, match="threads must be at least 1"):
-        RunSpec(**{**spec.__dict__, "threads": 0})

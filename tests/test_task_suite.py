@@ -325,3 +325,14 @@ def test_the_anchors_load(suite):
                         and a["algorithm"] == "tdmpc2"])  # fmt: skip
     assert tdmpc2["mean_at_step"]["100000"] == pytest.approx(expected) and sac["mean_at_step"]["200000"] is not None
     assert suite.references(anchors, "Pendulum-v1") == []
+
+
+def test_threads_and_keep_models_reach_every_run(suite, tmp_path):
+    argv = ["--tasks", "Pendulum-v1", "--algos", "pip", "crossq", "--out", str(tmp_path)]
+    plain, _ = suite.build_specs(suite._parser().parse_args(argv))
+    asked, _ = suite.build_specs(suite._parser().parse_args([*argv, "--threads", "2", "--keep-models"]))
+    assert {(s.threads, s.keep_model) for s in plain} == {(1, False)}
+    assert {(s.threads, s.keep_model) for s in asked} == {(2, True)}
+    assert [s.identity() for s in asked] == [s.identity() for s in plain]
+    with pytest.raises(SystemExit):
+        suite._parser().parse_args([*argv, "--threads", "0"])

@@ -84,17 +84,23 @@ def add_output_arguments(parser: argparse.ArgumentParser, default_out: str, outp
     parser.add_argument("--plot-only", action="store_true", help=f"train nothing: {outputs} from the per-run files in --out")
 
 
-def add_threads_argument(parser: argparse.ArgumentParser) -> None:
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """
-    ``--threads``: the torch threads each run trains with (default 1, as ``--jobs`` runs share the cores).
+    ``--threads`` (the torch threads each run trains with: default 1, as ``--jobs`` runs share the cores) and
+    ``--keep-models`` (each run saves its trained model beside its result file), for the runs of the ``"sb3"`` trainer.
 
-    :param parser: the command's parser (of runs with the ``"sb3"`` trainer, which sets the thread count)
+    :param parser: the command's parser
     """
     parser.add_argument(
         "--threads",
         type=positive(int),
         default=1,
         help="torch threads per run (default 1; more let one long run use the cores that --jobs would otherwise fill)",
+    )
+    parser.add_argument(
+        "--keep-models",
+        action="store_true",
+        help="each run that trains saves its model to <result file>.zip beside its record (SB3's zip, for load())",
     )
 
 

@@ -58,6 +58,7 @@ class RunSpec:
     :param eval_every_steps: environment steps between evaluations (with ``steps``)
     :param threads: torch threads an ``"sb3"`` run trains with. Not one of its settings: a finished run is reused
         whatever its thread count, though matrix products split over other thread counts may round differently
+    :param keep_model: an ``"sb3"`` run saves its trained model to :attr:`model_file` when it ends (also not a setting)
     """
 
     algo: str
@@ -74,6 +75,7 @@ class RunSpec:
     steps: int | None = None
     eval_every_steps: int | None = None
     threads: int = 1
+    keep_model: bool = False
 
     def __post_init__(self) -> None:
         if self.trainer not in TRAINERS:
@@ -114,6 +116,12 @@ class RunSpec:
         """Where an ``"sb3"`` run keeps its checkpoints while it trains (:mod:`~sb3_pip.experiments.checkpoints`):
         ``<result file's name without .json>.checkpoint`` beside the result file."""
         return self.result_file.with_name(f"{self.result_file.stem}.checkpoint")
+
+    @property
+    def model_file(self) -> Path:
+        """Where an ``"sb3"`` run with ``keep_model`` saves its trained model (SB3's zip): ``<result file's name
+        without .json>.zip`` beside the result file."""
+        return self.result_file.with_suffix(".zip")
 
     @property
     def log_file(self) -> Path | None:

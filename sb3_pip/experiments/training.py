@@ -79,7 +79,11 @@ def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tupl
     callback.on_checkpoint = save_checkpoint
     resumed = model.num_timesteps > 0
     model.learn(max(total_timesteps - model.num_timesteps, 0), callback=callback, reset_num_timesteps=not resumed)
-    return env, model, callback, seconds_before + time.perf_counter() - start
+    train_s = seconds_before + time.perf_counter() - start
+    if spec.keep_model:
+        spec.model_file.parent.mkdir(parents=True, exist_ok=True)
+        model.save(spec.model_file)
+    return env, model, callback, train_s
 
 
 def _monitor_state(env: Any) -> dict[str, Any]:
@@ -116,7 +120,7 @@ def resume(spec: RunSpec, checkpoints: Any, env: Any, callback: Any) -> tuple[An
 
 def _record(spec: RunSpec, env: Any, model: Any, callback: Any, episodes: int, train_s: float) -> dict[str, Any]:
     """What both budgets record of the first ``episodes`` training episodes and of the evaluations (and the thread
-    count where it is not 1)."""
+    count where it is not 1, the kept model's file name where there is one)."""
     return {
         "episodes_done": callback.episodes,
         "timesteps": int(model.num_timesteps),
@@ -128,6 +132,7 @@ def _record(spec: RunSpec, env: Any, model: Any, callback: Any, episodes: int, t
         "eval_wall_clock_s": round(sum(e["eval_s"] for e in callback.evals), 1),
         **({"resumed_at": callback.resumed_at} if callback.resumed_at else {}),
         **({"threads": spec.threads} if spec.threads != 1 else {}),
+        **({"model_file": spec.model_file.name} if spec.keep_model else {}),
     }
 
 
