@@ -95,7 +95,8 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
         "--threads",
         type=positive(int),
         default=1,
-        help="torch threads per run (default 1; more let one long run use the cores that --jobs would otherwise fill)",
+        help="torch threads per run (default 1; more let one long run use the cores that --jobs would otherwise fill; "
+        "PIP keeps its own torch_threads while it learns)",
     )
     parser.add_argument(
         "--keep-models",
