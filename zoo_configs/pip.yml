@@ -1,6 +1,6 @@
 # PIP (Planning-Integrated Policy) on the sparse-reward environments, with sb3-pip's settings, chosen with
 # benchmarks/sample_efficiency.py, for MountainCarContinuous-v0 benchmarks/exploration.py, and for
-# DMCPendulumSwingup-v0 benchmarks/task_suite.py (the measurements are in docs/results.md and docs/task_suite.md).
+# the two DeepMind Control tasks benchmarks/task_suite.py (the measurements are in docs/results.md and docs/task_suite.md).
 # The paper's Table I is `pip_paper.yml`.
 # Used by `sb3-pip train --algo pip` unless -conf/--conf-file is given; override single values with
 # `--hyperparams key:value` (rl-zoo replaces a whole `policy_kwargs`, so repeat all of it when changing it).
@@ -74,3 +74,12 @@ DMCPendulumSwingup-v0:
   # further. Its weight is a tenth of MountainCarContinuous-v0's: the task pays up to 1 a step, and a bonus as large
   # as that drowned cartpole-swingup_sparse's reward (docs/task_suite.md)
   intrinsic_reward: 0.1
+
+DMCCartpoleSwingupSparse-v0:
+  n_timesteps: 100000
+  policy: MlpPolicy
+  # PIP's defaults with 3-step returns for the critic. The task pays 1 a step only with the pole upright and the cart
+  # centred, tens of steps of swinging away from the start; one-step returns move that reward back one step per
+  # bootstrap, 3-step returns three times as fast, so the value of the swings that lead up grows before the noise of
+  # the critic drowns it (docs/task_suite.md)
+  n_steps: 3
