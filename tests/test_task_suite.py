@@ -138,9 +138,9 @@ def test_the_default_runs(suite, tmp_path):
     }
     confs = {(spec.algo, spec.env_id): spec.settings["conf_file"] for spec in specs}
     assert confs["pip", "SparsePendulum-v0"] == confs["pip", "ContinuousGridWorld-v0"] == "zoo_configs/pip.yml"
-    # their intrinsic rewards
+    # their intrinsic rewards, and the cartpole's 3-step returns
     assert confs["pip", "MountainCarContinuous-v0"] == confs["pip", "DMCPendulumSwingup-v0"] == "zoo_configs/pip.yml"
-    assert confs["pip", "DMCCartpoleSwingupSparse-v0"] is None
+    assert confs["pip", "DMCCartpoleSwingupSparse-v0"] == "zoo_configs/pip.yml"
     assert confs["pip", "Pendulum-v1"] is None and confs["sac", "Pendulum-v1"] is None
     assert confs["sac-zoo", "MountainCarContinuous-v0"] == "rl_zoo3/hyperparams/sac.yml"
     assert all(spec.config.hyperparams == {} and spec.config.policy_kwargs == {} for spec in specs)

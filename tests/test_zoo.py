@@ -267,7 +267,9 @@ def test_bundled_configs_are_shipped_and_numeric():
         assert config_path(algo) == REPO / "zoo_configs" / f"{algo}.yml"  # editable install: the repository's files
         config = yaml.safe_load(config_path(algo).read_text())
         assert set(config) == (
-            {GRID, PENDULUM, "MountainCarContinuous-v0", "DMCPendulumSwingup-v0"} if algo == "pip" else {GRID, PENDULUM}
+            {GRID, PENDULUM, "MountainCarContinuous-v0", "DMCPendulumSwingup-v0", "DMCCartpoleSwingupSparse-v0"}
+            if algo == "pip"
+            else {GRID, PENDULUM}
         )
         for hyperparams in config.values():
             for key, value in hyperparams.items():
@@ -325,6 +327,8 @@ def test_measured_pip_configuration():
     assert mountain_car == {"n_timesteps": 20000, "policy": "MlpPolicy", "intrinsic_reward": 1.0}
     swingup = _config("pip", "DMCPendulumSwingup-v0")  # a tenth of that, below the task's reward of up to 1 a step
     assert swingup == {"n_timesteps": 100000, "policy": "MlpPolicy", "intrinsic_reward": 0.1}
+    cartpole = _config("pip", "DMCCartpoleSwingupSparse-v0")  # PIP's defaults and 3-step returns
+    assert cartpole == {"n_timesteps": 100000, "policy": "MlpPolicy", "n_steps": 3}
 
 
 def test_pip_sampler_and_converter():
