@@ -115,6 +115,16 @@ def throughput(algo: str, task: str, steps: int) -> dict[str, Any]:
     return record
 
 
+#: a loop on one core that ends when the process that started it (whose pid it is given) does, even by ``kill -9``
+BUSY_LOOP = "import os, sys\nparent = int(sys.argv[1])\nwhile os.getppid() == parent:\n    pass"
+
+
+def start_busy_process() -> subprocess.Popen:
+    """A busy process beside the timed runs (:data:`BUSY_LOOP`): killed when they are done, and gone by itself if this
+    process is killed before it can kill it."""
+    return subprocess.Popen([sys.executable, "-c", BUSY_LOOP, str(os.getpid())])
+
+
 def trap_case(case: str, task: str, steps: int, default_threads: int) -> dict[str, Any]:
     """One case of the thread trap: training and ``predict`` seconds."""
     import numpy as np
@@ -151,7 +161,7 @@ def thread_trap(task: str, steps: int, rounds: int = 2) -> list[dict[str, Any]]:
     trap_case(cases[-1], task, min(steps, 200), default_threads)  # imports and first calls, untimed
     records = []
     for beside in ("nothing", "busy_process"):
-        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if beside == "busy_process" else None
+        busy = start_busy_process() if beside == "busy_process" else None
         try:
             timed = [[trap_case(case, task, steps, default_threads) for case in cases] for _ in range(rounds)]
         finally:

@@ -48,3 +48,34 @@ def test_the_paper_scale_grid_run_reports_its_wall_clock(tmp_path: Path) -> None
     grid = run(tmp_path, "--parts", "paper_grid", "--grid-envs", "2", "--grid-episodes", "6")["paper_grid"]
     assert grid["n_envs"] == 2 and grid["episodes"] >= 6 and grid["steps"] > 0 and grid["minutes"] >= 0
     assert grid["eval_episodes"] == 100 and 0.0 <= grid["final_eval_success_rate"] <= 1.0
+
+
+def test_the_busy_process_ends_when_the_benchmark_is_killed(tmp_path: Path) -> None:
+    """A benchmark killed (``kill -9``, a test's timeout) mid-measurement leaves no busy loop spinning on a core."""
+    import os
+    import signal
+    import time
+
+    script = (
+        "import sys, time\n"
+        f"sys.path.insert(0, {str(ROOT / 'benchmarks')!r})\n"
+        "from throughput import start_busy_process\n"
+        "print(start_busy_process().pid, flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    busy_pid = int(parent.stdout.readline())
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            os.kill(busy_pid, 0)
+        except ProcessLookupError:
+            return
+        with open(f"/proc/{busy_pid}/stat") as stat:
+            if stat.read().split()[2] == "Z":  # ended, waiting to be reaped
+                return
+        time.sleep(0.1)
+    os.kill(busy_pid, signal.SIGKILL)
+    pytest.fail("the busy process outlived the benchmark that started it")
