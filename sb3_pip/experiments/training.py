@@ -47,7 +47,8 @@ def build_model(config: AlgoConfig, env_id: str, env: Any, seed: int, device: st
 def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tuple[Any, Any, Any, float]:
     """Build the run's monitored environment, evaluation environment and model (``spec.threads`` torch threads), or take
     them up from the run's last checkpoint (:func:`resume`), then learn up to ``total_timesteps`` with
-    ``make_callback(eval_env)``, saving a checkpoint after each evaluation: ``(env, model, callback, training seconds)``."""
+    ``make_callback(eval_env)``, saving a checkpoint after each evaluation (and at the end the trained model, where
+    ``spec.keep_model`` asks for it): ``(env, model, callback, training seconds)``."""
     import gymnasium as gym
     import sparse_envs  # noqa: F401  (registers the environments)
     import torch as th
