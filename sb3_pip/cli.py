@@ -285,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.parse_args(args[:1])  # --help, --version, or an error naming the commands
         return 2
 
-    from sb3_pip.experiments.processes import PARENT_PID_ENV, exit_with_parent
+    from sb3_pip.utils.processes import PARENT_PID_ENV, exit_with_parent
 
     parent_pid = os.environ.pop(PARENT_PID_ENV, None)
     if parent_pid:

@@ -28,8 +28,8 @@ import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_pip.experiments import zoo_runs
-from sb3_pip.experiments.processes import FolderLock, FolderLocked, pid_alive, terminate_on_signals
 from sb3_pip.experiments.specs import AlgoConfig, RunSpec
+from sb3_pip.utils.processes import FolderLock, FolderLocked, pid_alive, terminate_on_signals
 from sb3_pip.zoo.exp_manager import _replace_atomically, checkpoint_files, remove_stale_temp_files
 
 GRID = "ContinuousGridWorld-v0"
@@ -332,7 +332,7 @@ def zoo_spec(folder: Path) -> RunSpec:
 ORPHAN = textwrap.dedent(
     """
     import subprocess, sys, time
-    from sb3_pip.experiments.processes import FolderLock
+    from sb3_pip.utils.processes import FolderLock
 
     lock = FolderLock(sys.argv[1]).acquire()
     child = subprocess.Popen(

@@ -159,7 +159,7 @@ def test_saving_where_no_file_can_be_written_names_the_path(tmp_path):
 
 
 def test_saving_into_a_read_only_folder_names_the_path(tmp_path, monkeypatch):
-    import sb3_pip.common.files as files
+    import sb3_pip.utils.files as files
 
     model = quick_model(CACLA)
 

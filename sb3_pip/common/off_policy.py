@@ -43,10 +43,10 @@ from sb3_pip.common.checks import (
     check_real,
 )
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor, update_normalizers
-from sb3_pip.common.files import is_path, write_atomically
 from sb3_pip.common.flatten import flatten_dict_observations
 from sb3_pip.common.threads import torch_threads, with_torch_threads
 from sb3_pip.common.timing import PhaseClock
+from sb3_pip.utils.files import is_path, write_atomically
 
 SelfValueCriticAlgorithm = TypeVar("SelfValueCriticAlgorithm", bound="ValueCriticAlgorithm")
 
@@ -553,7 +553,7 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
     ) -> None:
         """SB3's ``save`` (``".zip"`` added to a name without a suffix, a file-like object written as it is), written
         whole or not at all: through a temporary file renamed over ``path``
-        (:func:`~sb3_pip.common.files.write_atomically`), so a kill during the save leaves the previous file."""
+        (:func:`~sb3_pip.utils.files.write_atomically`), so a kill during the save leaves the previous file."""
         base_save = super().save
         write_atomically(path, lambda target: base_save(target, exclude, include), suffix="zip", what="the model")
 

@@ -16,7 +16,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_pip.common.checks import check_activation, check_kwargs, non_finite_rows
-from sb3_pip.common.files import write_atomically
+from sb3_pip.utils.files import write_atomically
 
 
 class ValueCritic(BaseModel):
@@ -250,7 +250,7 @@ class ValueCriticPolicy(BasePolicy):
 
     def save(self, path: str | os.PathLike) -> None:  # type: ignore[override]
         """SB3's ``BasePolicy.save``, written whole or not at all: through a temporary file renamed over ``path``
-        (:func:`~sb3_pip.common.files.write_atomically`), so a kill during the save leaves the previous file."""
+        (:func:`~sb3_pip.utils.files.write_atomically`), so a kill during the save leaves the previous file."""
         base_save = super().save
         write_atomically(path, base_save, what="the policy")
 

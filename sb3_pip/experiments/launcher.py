@@ -16,8 +16,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sb3_pip.experiments.processes import exit_with_parent
 from sb3_pip.experiments.specs import RunSpec
+from sb3_pip.utils.processes import exit_with_parent
 
 RunFunction = Callable[[RunSpec], dict[str, Any]]
 

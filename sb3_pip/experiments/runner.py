@@ -14,10 +14,10 @@ from typing import Any
 
 from sb3_pip.experiments.checkpoints import RunCheckpoints
 from sb3_pip.experiments.launcher import Launcher, Outcome
-from sb3_pip.experiments.processes import terminate_on_signals
 from sb3_pip.experiments.records import load_record, write_json
 from sb3_pip.experiments.specs import RunSpec
 from sb3_pip.experiments.tables import write_summary
+from sb3_pip.utils.processes import terminate_on_signals
 
 #: The module of each trainer (its ``train(spec)`` returns a record without the settings).
 TRAINER_MODULES = {"sb3": "sb3_pip.experiments.training", "zoo": "sb3_pip.experiments.zoo_runs"}
@@ -89,7 +89,7 @@ def run(
 ) -> tuple[list[dict[str, Any]], list[Outcome]]:
     """
     Execute runs through a launcher, reporting each start and end. ``SIGTERM`` and ``SIGHUP`` stop it as an
-    interruption does (:func:`~sb3_pip.experiments.processes.terminate_on_signals`): the launcher stops the runs it
+    interruption does (:func:`~sb3_pip.utils.processes.terminate_on_signals`): the launcher stops the runs it
     started, and the signal's exit status (``128 + signal``) is raised as ``SystemExit``.
 
     :param specs: the runs to train

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from sb3_pip.experiments.envs import eval_env_kwargs, max_episode_steps
-from sb3_pip.experiments.processes import PARENT_PID_ENV, FolderLock
 from sb3_pip.experiments.specs import RunSpec
+from sb3_pip.utils.processes import PARENT_PID_ENV, FolderLock
 
 #: rl-zoo evaluates ``-params``/``--eval-env-kwargs`` values as Python; this one makes the Monitor files record
 #: ``is_success``.
@@ -132,12 +132,12 @@ def train(spec: RunSpec) -> dict[str, Any]:
     Train one run as an ``sb3-pip train`` subprocess in a fresh ``spec.folder`` (a folder left by a killed or failed
     run is emptied first), its output in ``train.log``.
 
-    The folder is locked (:data:`LOCK_FILE`, :class:`~sb3_pip.experiments.processes.FolderLock`) by this process and
+    The folder is locked (:data:`LOCK_FILE`, :class:`~sb3_pip.utils.processes.FolderLock`) by this process and
     the subprocess while either lives: a second trainer of the same folder raises
-    :class:`~sb3_pip.experiments.processes.FolderLocked` instead of deleting what a live run writes. The subprocess
-    ends with this process (``kill -9`` included: :func:`~sb3_pip.experiments.processes.exit_with_parent`), and is
+    :class:`~sb3_pip.utils.processes.FolderLocked` instead of deleting what a live run writes. The subprocess
+    ends with this process (``kill -9`` included: :func:`~sb3_pip.utils.processes.exit_with_parent`), and is
     killed if this process is interrupted (``KeyboardInterrupt``, or ``SIGTERM`` under
-    :func:`~sb3_pip.experiments.processes.terminate_on_signals`).
+    :func:`~sb3_pip.utils.processes.terminate_on_signals`).
 
     :param spec: a ``"zoo"`` run
     :return: its record without the settings (:func:`read_zoo_run`, ``wall_clock_s`` of the subprocess and the time it

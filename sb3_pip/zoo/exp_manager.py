@@ -60,7 +60,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat, configure
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_pip.experiments.processes import pid_alive
+from sb3_pip.utils.processes import pid_alive
 from sb3_pip.zoo.registration import evaluate_hyperparams
 from sb3_pip.zoo.scoped import scoped_items
 

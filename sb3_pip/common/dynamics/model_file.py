@@ -25,7 +25,7 @@ import torch as th
 from gymnasium import spaces
 from torch import nn
 
-from sb3_pip.common.files import write_atomically
+from sb3_pip.utils.files import write_atomically
 
 __all__ = ["ACTIVATIONS", "FILE_FORMAT", "FILE_VERSION", "convert_dynamics_file", "read_dynamics_file", "write_dynamics_file"]
 
@@ -137,7 +137,7 @@ def write_dynamics_file(
     path: str | os.PathLike | io.IOBase, kind: str, kwargs: Mapping[str, Any], state_dict: Mapping
 ) -> None:
     """
-    Write a dynamics file, whole or not at all (:func:`~sb3_pip.common.files.write_atomically`).
+    Write a dynamics file, whole or not at all (:func:`~sb3_pip.utils.files.write_atomically`).
 
     :param path: the file (no suffix is added) or a file-like object
     :param kind: the model's name (``"learned"``, ``"ensemble"``)
