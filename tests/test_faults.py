@@ -29,8 +29,9 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from sb3_pip.experiments import zoo_runs
 from sb3_pip.experiments.specs import AlgoConfig, RunSpec
+from sb3_pip.utils.files import remove_stale_temp_files, write_atomically
 from sb3_pip.utils.processes import FolderLock, FolderLocked, pid_alive, terminate_on_signals
-from sb3_pip.zoo.exp_manager import _replace_atomically, checkpoint_files, remove_stale_temp_files
+from sb3_pip.zoo.exp_manager import checkpoint_files
 
 GRID = "ContinuousGridWorld-v0"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
@@ -181,7 +182,7 @@ def test_stale_temp_files_are_removed_when_a_run_starts_in_their_folder(tmp_path
     killed.mkdir(parents=True)
     host = os.uname().nodename
     dead, live = _ended_pid(), os.getpid()
-    stale = [killed / f"rl_model_60_steps.zip.tmp{dead}", killed / f"rl_model_replay_buffer_60_steps.pkl.tmp-{host}-{dead}"]
+    stale = [killed / f"rl_model_60_steps.{end}.tmp-{host}-{dead}" for end in ("zip", "pkl")]
     kept = [
         killed / f"rl_model_120_steps.zip.tmp-{host}-{live}",  # a live process is writing it
         killed / f"rl_model_120_steps.zip.tmp-another-host-{dead}",  # a process of another machine: not ours to judge
@@ -196,7 +197,7 @@ def test_stale_temp_files_are_removed_when_a_run_starts_in_their_folder(tmp_path
 
 
 def test_remove_stale_temp_files_skips_missing_folders(tmp_path):
-    assert remove_stale_temp_files([tmp_path / "missing", tmp_path]) == []
+    assert remove_stale_temp_files(tmp_path / "missing") == [] and remove_stale_temp_files(tmp_path) == []
 
 
 def test_a_full_disk_while_saving_keeps_the_previous_file(tmp_path):
@@ -208,7 +209,7 @@ def test_a_full_disk_while_saving_keeps_the_previous_file(tmp_path):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     with pytest.raises(OSError, match="No space left"):
-        _replace_atomically(str(path), write_until_the_disk_is_full)
+        write_atomically(path, write_until_the_disk_is_full, mode="wb")
     assert path.read_bytes() == b"previous"
     assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary file left behind
 

@@ -13,7 +13,6 @@ latter two existed lack them) and ``wall_clock_s``. A run budgeted in environmen
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,17 +20,18 @@ from typing import Any
 
 import numpy as np
 
+from sb3_pip.utils.files import write_atomically
+
 
 def write_json(path: Path, data: Any) -> None:
     """
-    Write ``data`` as JSON through a temporary file renamed over ``path`` (a killed writer leaves no half-written file).
+    Write ``data`` as JSON, whole or not at all (:func:`~sb3_pip.utils.files.write_atomically`).
 
     :param path: the file
     :param data: JSON-serializable data
     """
-    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    text = json.dumps(data, indent=1) + "\n"
+    write_atomically(path, lambda file: file.write(text), what="the record", mode="w")
 
 
 def load_record(path: Path) -> dict[str, Any] | None:

@@ -3,14 +3,15 @@ Files written whole or not at all: each save goes to a temporary file in the tar
 renamed over the target (``os.replace``, atomic on POSIX and Windows). A process killed at any moment of a save
 leaves the previous file, or the new one, never a truncated one.
 
-The temporary file is ``<target>.tmp-<host>-<pid>``, the name the command line's checkpoints use, so the cleanup of
-temporary files left by killed processes finds both; a save also removes such files of its own target left by
-processes of this host that have ended.
+The temporary file is ``<target>.tmp-<host>-<pid>`` (:func:`temp_path`), for the models, replay buffers and dynamics
+files of the library as for the checkpoints and records of the lab; :func:`remove_stale_temp_files` removes those
+that processes of this host left when they were killed (a save removes those of its own target).
 """
 
 from __future__ import annotations
 
 import contextlib
+import glob
 import io
 import os
 import pathlib
@@ -20,9 +21,12 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["is_path", "save_path", "write_atomically"]
+from sb3_pip.utils.processes import pid_alive
 
-_TEMP_SUFFIX = re.compile(r"\.tmp-(?P<host>.+)-(?P<pid>\d+)$")
+__all__ = ["TEMP_NAME", "is_path", "remove_stale_temp_files", "save_path", "temp_path", "write_atomically"]
+
+#: The end of a temporary file's name, ``.tmp-<host>-<pid>``: the machine and the process writing it.
+TEMP_NAME = re.compile(r"\.tmp-(?P<host>.+)-(?P<pid>\d+)$")
 
 
 def is_path(path: Any) -> bool:
@@ -48,30 +52,31 @@ def save_path(path: str | os.PathLike, suffix: str | None = None) -> pathlib.Pat
     return target
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's live process
-        return True
-    return True
+def temp_path(target: str | os.PathLike) -> pathlib.Path:
+    """The temporary file this process writes ``target`` through: ``<target>.tmp-<host>-<pid>``."""
+    return pathlib.Path(f"{os.fspath(target)}.tmp-{socket.gethostname()}-{os.getpid()}")
 
 
-def _remove_stale_temp_files(target: pathlib.Path) -> None:
-    """Remove ``<target>.tmp-<host>-<pid>`` files of this host whose process has ended (a save killed midway)."""
+def remove_stale_temp_files(folder: str | os.PathLike, name: str | None = None) -> list[pathlib.Path]:
+    """
+    Remove the temporary files (:func:`temp_path`) in ``folder`` that a process of this host left when it ended
+    before renaming them (a save killed midway); those of live processes and of other hosts stay.
+
+    :param folder: the folder to look in (not recursively; a missing one holds none)
+    :param name: only the temporary files of this file name (default: those of every file)
+    :return: the files removed
+    """
     host = socket.gethostname()
+    pattern = f"{glob.escape(name)}.tmp-*" if name is not None else "*.tmp-*"
+    removed = []
     with contextlib.suppress(OSError):
-        for candidate in target.parent.glob(f"{glob_escape(target.name)}.tmp-*"):
-            match = _TEMP_SUFFIX.search(candidate.name)
-            if match and match["host"] == host and candidate.is_file() and not _pid_alive(int(match["pid"])):
+        for candidate in pathlib.Path(folder).glob(pattern):
+            match = TEMP_NAME.search(candidate.name)
+            if match and match["host"] == host and candidate.is_file() and not pid_alive(int(match["pid"])):
                 with contextlib.suppress(FileNotFoundError):
                     candidate.unlink()
-
-
-def glob_escape(name: str) -> str:
-    """``name`` with the glob patterns' special characters escaped."""
-    return re.sub(r"([*?\[])", r"[\1]", name)
+                    removed.append(candidate)
+    return removed
 
 
 def _fsync_path(path: str | os.PathLike, directory: bool = False) -> None:
@@ -104,6 +109,7 @@ def write_atomically(
     write: Callable[[Any], None],
     suffix: str | None = None,
     what: str = "the file",
+    mode: str | None = None,
 ) -> pathlib.Path | None:
     """
     Call ``write`` so that ``path`` ends up holding all it wrote, or what it held before.
@@ -111,11 +117,13 @@ def write_atomically(
     A file-like ``path`` is passed to ``write`` as it is (the caller owns it). A path: ``write`` gets the path of a
     temporary file in the target's folder (created, with missing parent folders, as SB3's saves do), which is then
     flushed to disk and renamed over the target, and the folder flushed; on an error the temporary file is removed.
+    With a ``mode``, ``write`` gets the temporary file opened in it instead of its path.
 
     :param path: the target (see :func:`save_path`) or a file-like object
     :param write: writes the content to the path (a ``str``) or file-like object it is given
     :param suffix: the suffix a name without one gets (``"zip"``, ``"pkl"``; ``None``: none)
     :param what: what is saved, for error messages (``"the model"``)
+    :param mode: ``"wb"`` or ``"w"`` (UTF-8): ``write`` gets the temporary file open (default: its path)
     :return: the file written, ``None`` for a file-like ``path``
     :raises OSError: of the original kind (``PermissionError``, ``NotADirectoryError`` ...), naming the target
     """
@@ -127,15 +135,19 @@ def write_atomically(
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise _explained(error, target, what) from error
-    _remove_stale_temp_files(target)
-    tmp = pathlib.Path(f"{target}.tmp-{socket.gethostname()}-{os.getpid()}")
+    remove_stale_temp_files(target.parent, target.name)
+    tmp = temp_path(target)
     try:
         # created here (the umask applies, as for a plain open), so that an unwritable folder is reported by name
         os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666))
     except OSError as error:
         raise _explained(error, target, what) from error
     try:
-        write(os.fspath(tmp))
+        if mode is None:
+            write(os.fspath(tmp))
+        else:
+            with open(tmp, mode, encoding=None if "b" in mode else "utf-8") as file:
+                write(file)
         _fsync_path(tmp)
         os.replace(tmp, target)
     except OSError as error:

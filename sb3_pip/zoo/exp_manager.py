@@ -19,9 +19,8 @@ rl-zoo's ``ExperimentManager`` with what resuming a killed run and tuning PIP ne
 - Concurrent runs: a run claims its log folder ``<env>_<n>`` and its TensorBoard run ``<name>_<n>`` by creating them
   (``os.mkdir``; the next ``n`` if another process got there first), where rl-zoo and SB3 pick the next free number
   and create it later, so that two runs started at once into one ``-f`` (or ``-tb``) folder shared one.
-- Temporary files of checkpoints that a killed run left (``*.tmp-<host>-<pid>``, and ``*.tmp<pid>`` of older
-  versions) are removed when a run starts in the same log folder or resumes from one of its checkpoints, if the
-  process that wrote them has ended.
+- Temporary files of checkpoints that a killed run left (``*.tmp-<host>-<pid>``) are removed when a run starts in the
+  same log folder or resumes from one of its checkpoints, if the process that wrote them has ended.
 - A checkpoint resumed a second time, or a checkpoint older than one its TensorBoard run already holds, goes on in a
   new TensorBoard run (one history per run; see :class:`TensorBoardHistory`).
 - Tuning with a database URL (``--storage postgresql+psycopg://...``, ``sqlite:///...``): the storage has Optuna's
@@ -43,10 +42,9 @@ import json
 import os
 import pickle
 import re
-import socket
 import time
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -60,7 +58,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat, configure
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_pip.utils.processes import pid_alive
+from sb3_pip.utils.files import remove_stale_temp_files, write_atomically
 from sb3_pip.zoo.registration import evaluate_hyperparams
 from sb3_pip.zoo.scoped import scoped_items
 
@@ -116,52 +114,6 @@ def claim_numbered_folder(parent: str | os.PathLike, prefix: str) -> str:
             return path
 
 
-#: The temporary name of a file being written atomically: ``<file>.tmp-<host>-<pid>`` (``<file>.tmp<pid>`` before).
-_TEMP_RE = re.compile(r"\.tmp(?:-(?P<host>.+)-)?(?P<pid>\d+)$")
-
-
-def _temp_path(path: str) -> str:
-    return f"{path}.tmp-{socket.gethostname()}-{os.getpid()}"
-
-
-def remove_stale_temp_files(folders: Iterable[str | os.PathLike]) -> list[Path]:
-    """
-    Remove the temporary files (``*.tmp-<host>-<pid>``, ``*.tmp<pid>``) in ``folders`` that were written on this
-    host by a process that has ended (a checkpoint killed while saving); those of live processes and other hosts stay.
-
-    :param folders: folders to look in (not recursively; missing ones are skipped)
-    :return: the files removed
-    """
-    host = socket.gethostname()
-    removed = []
-    for folder in folders:
-        folder = Path(folder)
-        if not folder.is_dir():
-            continue
-        for path in folder.glob("*.tmp*"):
-            match = _TEMP_RE.search(path.name)
-            if match is None or not path.is_file() or match["host"] not in (None, host) or pid_alive(int(match["pid"])):
-                continue
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
-                removed.append(path)
-    return removed
-
-
-def _replace_atomically(path: str, write: Callable[[Any], None]) -> None:
-    """Write ``path`` through a temporary file renamed over it (a killed process leaves the old file or the new one)."""
-    tmp_path = _temp_path(path)
-    try:
-        with open(tmp_path, "wb") as file:
-            write(file)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(tmp_path, path)
-    finally:
-        if os.path.exists(tmp_path):
-            os.remove(tmp_path)
-
-
 class AtomicCheckpointCallback(CheckpointCallback):
     """
     SB3's ``CheckpointCallback`` with checkpoints a run can be resumed from exactly.
@@ -192,17 +144,17 @@ class AtomicCheckpointCallback(CheckpointCallback):
     def _save_checkpoint(self) -> None:
         if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
             buffer_path = self._checkpoint_path("replay_buffer_", extension="pkl")
-            _replace_atomically(buffer_path, self.model.save_replay_buffer)  # type: ignore[attr-defined]
+            write_atomically(buffer_path, self.model.save_replay_buffer, what="the replay buffer", mode="wb")  # type: ignore[attr-defined]
             if self.verbose >= 2:
                 print(f"Saving model replay buffer checkpoint to {buffer_path}")
         vec_normalize = self.model.get_vec_normalize_env()
         if self.save_vecnormalize and vec_normalize is not None:
             vec_normalize_path = self._checkpoint_path("vecnormalize_", extension="pkl")
-            _replace_atomically(vec_normalize_path, lambda file: pickle.dump(vec_normalize, file))
+            write_atomically(vec_normalize_path, lambda file: pickle.dump(vec_normalize, file), what="VecNormalize", mode="wb")
             if self.verbose >= 2:
                 print(f"Saving model VecNormalize to {vec_normalize_path}")
         model_path = self._checkpoint_path(extension="zip")
-        _replace_atomically(model_path, self.model.save)
+        write_atomically(model_path, self.model.save, what="the model", mode="wb")
         if self.verbose >= 2:
             print(f"Saving model checkpoint to {model_path}")
         run_dir = tensorboard_dir(self.logger)
@@ -246,8 +198,8 @@ class TensorBoardHistory:
         """Record a model saved at ``step``."""
         self.folder.mkdir(parents=True, exist_ok=True)
         newest = self.newest_saved()
-        data = json.dumps({"step": max(step, newest if newest is not None else step)}).encode()
-        _replace_atomically(str(self.folder / "saved.json"), lambda file: file.write(data))
+        data = json.dumps({"step": max(step, newest if newest is not None else step)})
+        write_atomically(self.folder / "saved.json", lambda file: file.write(data), mode="w")
 
     def claim_resume(self, step: int) -> bool:
         """
@@ -404,7 +356,7 @@ class ZooExperimentManager(ExperimentManager):
         if re.fullmatch(rf"{re.escape(str(self.env_name))}_\d+", os.path.basename(os.path.normpath(self.save_path))):
             self.save_path = claim_numbered_folder(self.log_path, str(self.env_name))
             self.params_path = f"{self.save_path}/{self.env_name}"
-        removed = remove_stale_temp_files(self._run_folders())
+        removed = [path for folder in self._run_folders() for path in remove_stale_temp_files(folder)]
         if removed:
             print(f"Removed {len(removed)} temporary files of checkpoints killed while saving: {', '.join(map(str, removed))}")
         super().create_log_folder()
