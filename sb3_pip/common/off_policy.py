@@ -44,6 +44,7 @@ from sb3_pip.common.checks import (
 )
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor, update_normalizers
 from sb3_pip.common.flatten import flatten_dict_observations
+from sb3_pip.common.images import refuse_images
 from sb3_pip.common.threads import torch_threads, with_torch_threads
 from sb3_pip.common.timing import PhaseClock
 from sb3_pip.utils.files import is_path, write_atomically
@@ -280,6 +281,7 @@ class ValueCriticAlgorithm(OffPolicyAlgorithm):
         torch_threads: int | None = 1,
     ) -> None:
         policy, env = split_policy_and_env(type(self).__name__, policy, env, self.policy_aliases, _init_setup_model)
+        env = refuse_images(type(self).__name__, policy, env, verbose)  # the shape as given, before SB3's transpose
         check_int_arg(stats_window_size, "stats_window_size", 1, ": the episodes the rollout statistics average over")
         check_device(device, allow_auto=True)
         try:

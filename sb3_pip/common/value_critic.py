@@ -16,6 +16,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_pip.common.checks import check_activation, check_kwargs, non_finite_rows
+from sb3_pip.common.images import image_observation_error, is_image_space
 from sb3_pip.utils.files import write_atomically
 
 
@@ -214,10 +215,13 @@ class ValueCriticPolicy(BasePolicy):
 
     @classmethod
     def check_spaces(cls, observation_space: spaces.Space, action_space: spaces.Space) -> None:
-        """A ``ValueError`` unless both spaces are 1-D ``Box`` spaces, saying why and what to do (``space_reasons``)."""
+        """A ``ValueError`` unless both spaces are 1-D ``Box`` spaces, saying why and what to do (``space_reasons``;
+        for an image, :func:`~sb3_pip.common.images.image_observation_error`)."""
         name, action_reason, observation_reason = cls.space_reasons
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise ValueError(f"{name} needs a 1-D Box action space, got {action_space}: {action_reason}.")
+        if is_image_space(observation_space):  # advice to flatten pixels would mislead: say what works instead
+            raise image_observation_error(name, observation_space)
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(
                 f"{name} needs a 1-D Box observation space, got {observation_space}: flatten it "
