@@ -533,3 +533,113 @@ def test_human_render_without_display(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(DisplayNotAvailableError, match="display"):
         env.reset(seed=0)
     env.close()
+
+
+# --------------------------------------------------------------------------- DeepMind Control ids
+DMC_IDS = [sparse_envs.dmc_env_id(domain, task) for domain, task in sparse_envs.deepmind_control.DMC_SUITE_TASKS]
+#: a few ids made and run to the end of an episode on every run of the tests (all of them: the slow test below)
+DMC_QUICK = ["DMCPendulumSwingup-v0", "DMCBallInCupCatch-v0", "DMCReacherHard-v0"]
+
+
+def _make_dmc(env_id: str, **kwargs) -> gym.Env:
+    pytest.importorskip("dm_control")
+    pytest.importorskip("shimmy")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # dm_control's GLFW and deprecation warnings
+        return gym.make(env_id, **kwargs)
+
+
+def test_every_dm_control_suite_task_is_registered() -> None:
+    suite = pytest.importorskip("dm_control.suite")
+    assert tuple(suite.ALL_TASKS) == sparse_envs.deepmind_control.DMC_SUITE_TASKS  # the static list is dm_control's
+    assert len(set(DMC_IDS)) == len(DMC_IDS) == 51
+    assert {"DMCPendulumSwingup-v0", "DMCCartpoleSwingupSparse-v0", "DMCBallInCupCatch-v0", "DMCReacherHard-v0",
+            "DMCFingerTurnHard-v0", "DMCHopperStand-v0", "DMCAcrobotSwingup-v0", "DMCWalkerWalk-v0",
+            "DMCCheetahRun-v0", "DMCHumanoidCMURun-v0", "DMCLqrLqr21-v0"} <= set(DMC_IDS)  # fmt: skip
+    for (domain, task), env_id in zip(sparse_envs.deepmind_control.DMC_SUITE_TASKS, DMC_IDS, strict=True):
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == 500, env_id
+        assert spec.entry_point == "sparse_envs.deepmind_control:make_dm_control"
+        assert spec.kwargs == {"domain_task": f"{domain}-{task}", "action_repeat": 2}
+
+
+def test_registering_the_dmc_ids_imports_neither_dm_control_nor_shimmy() -> None:
+    import subprocess
+
+    code = "import sys, sparse_envs, gymnasium; assert 'DMCWalkerWalk-v0' in gymnasium.registry; "
+    code += "print(sorted(m for m in ('dm_control', 'shimmy', 'mujoco') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_without_the_dmc_extra_making_one_names_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "dm_control", None)  # import dm_control raises ImportError
+    with pytest.raises(ImportError, match=r"sb3-pip\[dmc\]"):
+        sparse_envs.make_dm_control("walker-walk")
+    with pytest.raises(ValueError, match="not a task of the dm_control suite"):
+        sparse_envs.make_dm_control("walker-fly")
+
+
+@pytest.mark.parametrize("env_id", DMC_QUICK)
+def test_dmc_ids_make_flat_float32_envs_with_500_step_episodes(env_id: str) -> None:
+    env = _make_dmc(env_id)
+    space = env.observation_space
+    assert isinstance(space, gym.spaces.Box) and space.dtype == np.float32 and len(space.shape) == 1
+    assert isinstance(env.action_space, gym.spaces.Box)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and obs.shape == space.shape
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    for step in range(1, 501):
+        obs, reward, terminated, truncated, _ = env.step(action)
+        assert obs.dtype == np.float32 and not terminated
+        assert truncated == (step == 500), step
+    assert 0.0 <= reward <= 2.0  # two simulator steps' rewards, each in [0, 1]
+    env.close()
+
+
+def test_the_factory_takes_any_action_repeat() -> None:
+    pytest.importorskip("dm_control")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = sparse_envs.make_dm_control("pendulum-swingup", action_repeat=4)
+    env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        _, _, _, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+        steps += 1
+    assert steps == 250  # DeepMind Control ends the episode after 1,000 simulator steps
+    env.close()
+
+
+def test_sb3_env_checker_passes_on_a_dmc_id() -> None:
+    env = _make_dmc("DMCCartpoleSwingupSparse-v0")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(env)
+    # DeepMind Control's actions are float64 in [-1, 1], kept as they are (the suite's records were made with them)
+    assert [m for m in _unexpected(caught) if "action space has dtype float64" not in m] == []
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", DMC_IDS)
+def test_every_dmc_id_makes_an_env(env_id: str) -> None:
+    """Every id makes a flat float32 environment whose task ends after 1,000 simulator steps, 500 agent steps (lqr
+    sets no time limit of its own: the id's ``max_episode_steps`` ends it there)."""
+    env = _make_dmc(env_id)
+    space = env.observation_space
+    assert isinstance(space, gym.spaces.Box) and space.dtype == np.float32 and len(space.shape) == 1
+    try:
+        obs, _ = env.reset(seed=0)
+    except Exception as error:  # quadruped-escape renders its terrain's height field: it needs an OpenGL backend
+        if "OpenGL" in str(error):
+            pytest.skip(f"{env_id} needs an OpenGL backend (MUJOCO_GL=egl): {error}")
+        raise
+    assert obs.dtype == np.float32 and obs.shape == space.shape and np.all(np.isfinite(obs))
+    obs, *_ = env.step(env.action_space.sample())
+    assert obs.dtype == np.float32
+    dm_env = env.unwrapped._env
+    limit = dm_env._step_limit  # simulator steps
+    assert limit == (math.inf if env_id.startswith("DMCLqr") else 1000)
+    assert env.spec.max_episode_steps == 500
+    env.close()
