@@ -21,7 +21,8 @@ from rl_zoo3.utils import StoreDict
 
 from sb3_pip.experiments import plan
 from sb3_pip.experiments.records import write_json
-from sb3_pip.experiments.zoo_runs import command, train_args
+from sb3_pip.experiments.specs import train_args
+from sb3_pip.experiments.zoo_runs import command
 from sb3_pip.reproduce import VARIANTS, Claim, plan_runs, reproduce_main, smoothing_window, verdict
 
 GRID, PENDULUM = "ContinuousGridWorld-v0", "SparsePendulum-v0"

@@ -1,14 +1,18 @@
 """
 What a run is: an algorithm configuration trained on an environment with a seed for a number of episodes, or of
-environment steps.
+environment steps; and a ``"zoo"`` run's arguments of ``sb3-pip train`` (:func:`train_args`, which its settings
+record; :mod:`~sb3_pip.experiments.zoo_runs` runs them).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+from sb3_pip.experiments.envs import eval_env_kwargs, max_episode_steps
 
 #: How a run trains. ``"sb3"``: in the launcher's process (:mod:`sb3_pip.experiments.training`), the model built from
 #: the configuration file by our own helper (:mod:`sb3_pip.experiments.hyperparams`); ``"zoo"``: an ``sb3-pip train``
@@ -139,8 +143,6 @@ class RunSpec:
             "eval_episodes": self.eval_episodes,
         }
         if self.trainer == "zoo":
-            from sb3_pip.experiments.zoo_runs import train_args, without_folder
-
             settings["args"] = without_folder(train_args(self))
         else:
             settings.update(config=asdict(self.config), trainer=self.trainer, device=self.device)
@@ -149,3 +151,41 @@ class RunSpec:
     def identity(self) -> dict[str, Any]:
         """The settings a finished run's record must hold, as JSON gives them back (tuples as lists ...)."""
         return json.loads(json.dumps(self.default_settings() if self.settings is None else self.settings))
+
+
+#: rl-zoo evaluates ``-params``/``--eval-env-kwargs`` values as Python; this one makes the Monitor files record
+#: ``is_success``.
+MONITOR_SUCCESS = "monitor_kwargs:dict(info_keywords=('is_success',))"
+
+
+def zoo_values(values: Mapping[str, Any]) -> list[str]:
+    """``{"reset_mode": "lower_half"}`` as rl-zoo's ``key:value`` arguments, values as Python (``reset_mode:'lower_half'``)."""
+    return [f"{key}:{value!r}" for key, value in values.items()]
+
+
+def train_args(spec: RunSpec) -> list[str]:
+    """
+    The arguments of ``sb3-pip train`` for a run: budget and evaluation period in steps, one ``-params`` list (rl-zoo
+    keeps only the last), the evaluation mode, and ``-conf`` if the run has a configuration file.
+
+    :param spec: a ``"zoo"`` run (its ``config.policy_kwargs`` must be empty: rl-zoo replaces ``policy_kwargs`` whole)
+    """
+    if spec.config.policy_kwargs:
+        raise ValueError(f"{spec.name}: a zoo run takes policy_kwargs whole, in config.hyperparams")
+    steps = max_episode_steps(spec.env_id)
+    args = [
+        "--algo", spec.config.algo, "--env", spec.env_id, "-n", str(spec.episodes * steps), "--seed", str(spec.seed),
+        "-f", str(spec.folder), "--eval-freq", str(spec.eval_every * steps), "--eval-episodes", str(spec.eval_episodes),
+        "-params", *zoo_values(spec.config.hyperparams), MONITOR_SUCCESS,
+    ]  # fmt: skip
+    if eval_env_kwargs(spec.env_id):
+        args += ["--eval-env-kwargs", *zoo_values(eval_env_kwargs(spec.env_id))]
+    if spec.config.conf_file:
+        args += ["-conf", spec.config.conf_file]
+    return args
+
+
+def without_folder(args: list[str]) -> list[str]:
+    """The train arguments without ``-f FOLDER`` (the same folder may be spelt otherwise)."""
+    index = args.index("-f") if "-f" in args else len(args)
+    return args[:index] + args[index + 2 :]

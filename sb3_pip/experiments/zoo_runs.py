@@ -14,52 +14,13 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sb3_pip.experiments.envs import eval_env_kwargs, max_episode_steps
-from sb3_pip.experiments.specs import RunSpec
+from sb3_pip.experiments.specs import RunSpec, train_args
 from sb3_pip.utils.processes import PARENT_PID_ENV, FolderLock
-
-#: rl-zoo evaluates ``-params``/``--eval-env-kwargs`` values as Python; this one makes the Monitor files record
-#: ``is_success``.
-MONITOR_SUCCESS = "monitor_kwargs:dict(info_keywords=('is_success',))"
-
-
-def zoo_values(values: Mapping[str, Any]) -> list[str]:
-    """``{"reset_mode": "lower_half"}`` as rl-zoo's ``key:value`` arguments, values as Python (``reset_mode:'lower_half'``)."""
-    return [f"{key}:{value!r}" for key, value in values.items()]
-
-
-def train_args(spec: RunSpec) -> list[str]:
-    """
-    The arguments of ``sb3-pip train`` for a run: budget and evaluation period in steps, one ``-params`` list (rl-zoo
-    keeps only the last), the evaluation mode, and ``-conf`` if the run has a configuration file.
-
-    :param spec: a ``"zoo"`` run (its ``config.policy_kwargs`` must be empty: rl-zoo replaces ``policy_kwargs`` whole)
-    """
-    if spec.config.policy_kwargs:
-        raise ValueError(f"{spec.name}: a zoo run takes policy_kwargs whole, in config.hyperparams")
-    steps = max_episode_steps(spec.env_id)
-    args = [
-        "--algo", spec.config.algo, "--env", spec.env_id, "-n", str(spec.episodes * steps), "--seed", str(spec.seed),
-        "-f", str(spec.folder), "--eval-freq", str(spec.eval_every * steps), "--eval-episodes", str(spec.eval_episodes),
-        "-params", *zoo_values(spec.config.hyperparams), MONITOR_SUCCESS,
-    ]  # fmt: skip
-    if eval_env_kwargs(spec.env_id):
-        args += ["--eval-env-kwargs", *zoo_values(eval_env_kwargs(spec.env_id))]
-    if spec.config.conf_file:
-        args += ["-conf", spec.config.conf_file]
-    return args
-
-
-def without_folder(args: list[str]) -> list[str]:
-    """The train arguments without ``-f FOLDER`` (the same folder may be spelt otherwise)."""
-    index = args.index("-f") if "-f" in args else len(args)
-    return args[:index] + args[index + 2 :]
 
 
 def command(spec: RunSpec) -> list[str]:
