@@ -87,24 +87,36 @@ def test_the_suite_runs_summarizes_and_resumes(suite, tmp_path, capsys):
     assert set(result["ran"]) == files and result["reused"] == []
     runs = {(r["algo"], r["env"]): r for r in result["runs"]}
     for (_, env_id), record in runs.items():
+        # DeepMind Control: 200,000 x 0.002 = 400 simulator steps, 200 agent steps
         steps, every = (20, 10) if env_id == "Pendulum-v1" else (200, 100)
         assert record["steps"] == record["steps_done"] == steps and record["eval_every_steps"] == every
         assert [e["step"] for e in record["evals"]] == [every, steps] and len(record["evals"][0]["returns"]) == 1
+        if env_id == "Pendulum-v1":
+            assert "action_repeat" not in record and "simulator_steps" not in record
+        else:  # the record says its unit
+            assert (record["action_repeat"], record["simulator_steps"], record["eval_every_simulator_steps"]) == (2, 400, 200)
     # PIP updates once per episode, and its learn() stops at the budget inside its first episode, as SAC's does
     assert runs["pip", "Pendulum-v1"]["timesteps"] == 20 and runs["sac", "Pendulum-v1"]["timesteps"] == 20
     for env_id in ("Pendulum-v1", "DMCPendulumSwingup-v0"):
         assert (tmp_path / f"{env_id}.png").stat().st_size > 0
         task = result["tasks"][env_id]
         assert [row["algo"] for row in task["rows"]] == ["pip", "sac"]
-    references = result["tasks"]["DMCPendulumSwingup-v0"]["references"]
-    assert [r["label"] for r in references] == ["TD-MPC2 (published)", "SAC (published)"]
-    assert result["tasks"]["Pendulum-v1"]["references"] == []
-    assert [(t["env"], t["steps"], t["result"]) for t in result["targets"]] == [
-        ("Pendulum-v1", 20, "missed"),
-        ("DMCPendulumSwingup-v0", 200, "missed"),
+    swingup = result["tasks"]["DMCPendulumSwingup-v0"]
+    assert (swingup["unit"], swingup["steps"], swingup["agent_steps"], swingup["eval_every_steps"]) == (
+        "simulator steps", 400, 200, 200)  # fmt: skip
+    assert [r["label"] for r in swingup["references"]] == [
+        "TD-MPC2 (published)", "DreamerV3 (published)", "MR.Q (published)", "SimbaV2, UTD 2 (published)",
+        "BRO, replay ratio 10 (published)", "SAC (published)",
+    ]  # fmt: skip
+    assert result["tasks"]["Pendulum-v1"]["references"] == [] and result["tasks"]["Pendulum-v1"]["unit"] == "environment steps"
+    assert [(t["env"], t["steps"], t["agent_steps"], t["result"]) for t in result["targets"]] == [
+        ("Pendulum-v1", 20, 20, "missed"),
+        ("DMCPendulumSwingup-v0", 400, 200, "missed"),
     ]
     summary = (tmp_path / "summary.md").read_text(encoding="utf-8")
     assert "## DMCPendulumSwingup-v0" in summary and "| TD-MPC2 (published) | 3 | - | - | 724.0 | 824.5 | - | - |" in summary
+    assert "400 simulator steps, evaluated every 200 on 1 episode (200 agent steps at action repeat 2, every 100)" in summary
+    assert "eval return at 100,000 (x 0.002: 200) simulator steps" in summary
     assert "## Targets of PIP" in summary and "scaled by --steps-scale 0.002" in summary
 
     mtimes = {name: (tmp_path / name).stat().st_mtime_ns for name in files}
@@ -121,21 +133,33 @@ def test_the_default_runs(suite, tmp_path):
     seeds = {}
     for spec in specs:
         seeds[spec.algo, spec.env_id] = seeds.get((spec.algo, spec.env_id), 0) + 1
+    dmc = [env_id for env_id in suite.TASKS if env_id.startswith("DMC")]
+    assert set(dmc) == set(suite.DMC_TASKS) and len(dmc) == 9
     for env_id in suite.TASKS:
         assert seeds["pip", env_id] == 3
-        for algo in ("sac", "td3", "crossq"):
-            assert seeds[algo, env_id] == (1 if env_id.startswith("DMC") else 3)
+        for algo in ("sac", "td3"):
+            assert seeds[algo, env_id] == (1 if env_id in dmc else 3)
+        # CrossQ's DeepMind Control rows are dropped; it runs on the others
+        assert seeds.get(("crossq", env_id), 0) == (0 if env_id in dmc else 3)
     assert {env for algo, env in seeds if algo == "sac-zoo"} == {"MountainCarContinuous-v0", "Pendulum-v1"}
-    assert len(skipped) == 4 and "sac-zoo@DMCPendulumSwingup-v0" in skipped
+    assert len(skipped) == 13 + 9 and "sac-zoo@DMCPendulumSwingup-v0" in skipped and "crossq@DMCWalkerWalk-v0" in skipped
+    # what a run trains for: agent steps (on DeepMind Control half the task's simulator steps)
     budgets = {spec.env_id: (spec.steps, spec.eval_every_steps, spec.eval_episodes) for spec in specs}
     assert budgets == {
         "MountainCarContinuous-v0": (20_000, 2_000, 10),
         "Pendulum-v1": (10_000, 1_000, 10),
         "DMCPendulumSwingup-v0": (100_000, 10_000, 10),
         "DMCCartpoleSwingupSparse-v0": (100_000, 10_000, 10),
+        **dict.fromkeys(dmc[2:], (50_000, 5_000, 10)),
         "SparsePendulum-v0": (25_000, 1_000, 10),
         "ContinuousGridWorld-v0": (6_000, 150, 10),
+        "InvertedDoublePendulum-v5": (20_000, 2_000, 10),
+        "Hopper-v5": (100_000, 10_000, 10),
     }
+    simulator = {spec.env_id: (spec.settings["simulator_steps"], spec.settings["eval_every_simulator_steps"])
+                 for spec in specs if spec.env_id in dmc}  # fmt: skip
+    assert simulator["DMCPendulumSwingup-v0"] == (200_000, 20_000) and simulator["DMCWalkerWalk-v0"] == (100_000, 10_000)
+    assert {spec.settings["action_repeat"] for spec in specs if spec.env_id in dmc} == {2}
     confs = {(spec.algo, spec.env_id): spec.settings["conf_file"] for spec in specs}
     assert confs["pip", "SparsePendulum-v0"] == confs["pip", "ContinuousGridWorld-v0"] == "zoo_configs/pip.yml"
     # their intrinsic rewards, and the cartpole's 3-step returns
@@ -178,7 +202,8 @@ def test_trial_configurations_build_pip_on_their_tasks(suite, conf):
     sections = yaml.safe_load(conf.read_text())
     assert sections and set(sections) <= set(suite.TASKS), conf.name
     for env_id, section in sections.items():
-        assert section["n_timesteps"] == suite.TASKS[env_id].steps, (conf.name, env_id)
+        task = suite.TASKS[env_id]
+        assert section["n_timesteps"] == task.agent_steps(task.steps), (conf.name, env_id)  # rl-zoo counts agent steps
         config, name = suite.algo_config("pip", env_id, str(conf))
         assert name == str(conf) and read_section(config.conf_file, env_id) == section
         env = gym.make(env_id)
@@ -245,14 +270,17 @@ def test_targets(suite):
     too_low = [(9_000, [-170]), (10_000, [-200, -170])]
     assert suite.check_target(pendulum, [_record("Pendulum-v1", 0, too_low)])["result"] == "missed"
 
-    # the mean over seeds; the step scaled as the budgets
+    # the mean over seeds; the step scaled as the budgets, in simulator steps: 200,000 x 0.0005 = 100, agent step 50
     runs = [_record("DMCPendulumSwingup-v0", k, [(50, [v])]) for k, v in enumerate((700, 810))]
-    assert suite.check_target(swingup, runs, steps_scale=0.0005)["result"] == "met"
+    check = suite.check_target(swingup, runs, steps_scale=0.0005)
+    assert check["result"] == "met" and (check["steps"], check["agent_steps"], check["unit"]) == (100, 50, "simulator steps")
     assert suite.check_target(swingup, runs)["result"] == "not measured"
-    table = suite.targets_table([suite.check_target(swingup, runs, steps_scale=0.0005)])
-    assert (
-        "| DMCPendulumSwingup-v0 | 50 | eval return >= 750 (mean over seeds) | 755.0 (per seed 700.0, 810.0) | met |" in table
+    table = suite.targets_table([check])
+    row = (
+        "| DMCPendulumSwingup-v0 | 100 simulator steps | eval return >= 750 (mean over seeds) | 755.0 (per seed 700.0, 810.0)"
     )
+    assert row + " | met |" in table
+    assert "| not run |" in suite.targets_table([suite.check_target(swingup, [])])
 
 
 def _episode_record(env_id, seed, algo, success_rates=(), train_returns=(0.0,) * 10):
@@ -304,10 +332,14 @@ def test_summary_rows(suite):
     assert pip["final_return"] == [100.0, 300.0, 500.0] and pip["final_return_mean"] == 300.0
     assert pip["final_return_std"] == pytest.approx(np.std([100, 300, 500]))
     assert pip["final_return_iqm"] == 300.0 and pip["final_return_ci"][0] <= 300.0 <= pip["final_return_ci"][1]
-    assert pip["return_at_step"] == {"100000": 300.0, "200000": None}
+    # agent steps 50,000 and 100,000 are simulator steps 100,000 and 200,000
+    assert pip["return_at_step"] == {"100000": 0.0, "200000": 300.0}
+    assert rows[1]["return_at_step"] == {"100000": None, "200000": 42.0}
     assert pip["wall_clock_s_mean"] == 101.0 and pip["train_s_per_1000_steps_mean"] == pytest.approx(0.51)
-    table = suite.task_table(rows, [], "DMCPendulumSwingup-v0", 1.0)
-    assert "| pip | 3 | 300.0 +- 163.3 |" in table and "eval return at 100,000 steps" in table
+    table = suite.task_table(rows, [], "DMCPendulumSwingup-v0", 1.0, not_run=["td3"])
+    assert "| pip | 3 | 300.0 +- 163.3 |" in table and "eval return at 100,000 simulator steps" in table
+    assert "| td3 | - | not run | not run | not run | not run | - | - |" in table
+    assert "training s per 1,000 agent steps" in table
 
 
 # --- the published anchors ------------------------------------------------------------------------------------------
@@ -316,15 +348,49 @@ def test_summary_rows(suite):
 def test_the_anchors_load(suite):
     anchors = suite.load_anchors()
     with open(suite.ANCHORS_FILE, encoding="utf-8", newline="") as file:
-        assert len(anchors) == len(list(csv.DictReader(file))) > 0
-    assert {a["env"] for a in anchors} == {"DMCPendulumSwingup-v0", "DMCCartpoleSwingupSparse-v0"}
-    assert {a["algorithm"] for a in anchors} == {"tdmpc2", "sac"}
-    (tdmpc2, sac) = suite.references(anchors, "DMCPendulumSwingup-v0")
-    assert tdmpc2["label"] == "TD-MPC2 (published)" and tdmpc2["seeds"] == 3
-    expected = np.mean([a["episode_reward"] for a in anchors if a["env"] == "DMCPendulumSwingup-v0" and a["step"] == 100_000
-                        and a["algorithm"] == "tdmpc2"])  # fmt: skip
-    assert tdmpc2["mean_at_step"]["100000"] == pytest.approx(expected) and sac["mean_at_step"]["200000"] is not None
+        rows = list(csv.DictReader(file))
+    assert set(rows[0]) == {"source", "algo", "task", "env_step", "seed", "value"}
+    assert {a["env"] for a in anchors} >= set(suite.DMC_TASKS)
+    assert {a["algorithm"] for a in anchors} == set(suite.ANCHOR_LABELS)
+    assert {a["step"] for a in anchors} == set(suite.ANCHOR_STEPS) and all(a["source"] for a in anchors)
+    # the means over seeds are the file's own mean rows
+    means = {(r["task"], r["algo"], int(r["env_step"])): float(r["value"]) for r in rows if r["seed"].startswith("mean")}
+    published = {v: k for k, v in suite.ANCHOR_TASKS.items()}
+    checked = 0
+    for env_id in suite.DMC_TASKS:
+        for ref in suite.references(anchors, env_id):
+            for step in suite.ANCHOR_STEPS:
+                value = ref["mean_at_step"][str(step)]
+                if value is not None:
+                    assert value == pytest.approx(means[published[env_id], ref["algorithm"], step], abs=0.051)
+                    checked += 1
+    assert checked > 80
+    refs = {r["algorithm"]: r for r in suite.references(anchors, "DMCPendulumSwingup-v0")}
+    assert list(refs) == list(suite.ANCHOR_LABELS)  # every published agent has pendulum-swingup
+    assert refs["tdmpc2"]["seeds"] == 3 and refs["mrq"]["seeds"] == refs["bro(RR10)"]["seeds"] == 10
+    assert (
+        round(refs["tdmpc2"]["mean_at_step"]["100000"], 1) == 724.0
+        and round(refs["bro(RR10)"]["mean_at_step"]["100000"], 1) == 811.9
+    )
     assert suite.references(anchors, "Pendulum-v1") == []
+    assert suite.ANCHOR_TASKS["dmc:cup-catch"] == "DMCBallInCupCatch-v0"
+    assert suite.ANCHOR_TASKS["dmc:finger-turn-hard"] == "DMCFingerTurnHard-v0"
+    walker = {r["algorithm"]: r for r in suite.references(anchors, "DMCWalkerWalk-v0")}
+    assert walker["dreamerv3"]["seeds_at_step"] == {"100000": 3, "200000": 2}  # one seed has no 200k row
+    assert "802.3 (2 seeds)" in suite.task_table([], [walker["dreamerv3"]], "DMCWalkerWalk-v0", 1.0)
+
+
+def test_the_committed_dmc_records_read_in_simulator_steps(suite):
+    """The suite's DeepMind Control runs (100,000 agent steps, evaluated every 10,000) read at 100k and 200k
+    simulator steps, their evaluations at 50,000 and 100,000 agent steps."""
+    folder = SCRIPT.parents[1] / "docs" / "data" / "task_suite" / "suite"
+    records = [json.loads(path.read_text()) for path in sorted(folder.glob("pip__DMC*.json"))]
+    assert len(records) == 6 and {r["action_repeat"] for r in records} == {2}
+    pendulum, cartpole = (suite.summarize(records, env_id, ["pip"])[0] for env_id in suite.DMC_TASKS[:2])
+    assert {k: round(v, 1) for k, v in pendulum["return_at_step"].items()} == {"100000": 865.6, "200000": 810.8}
+    assert {k: round(v, 1) for k, v in cartpole["return_at_step"].items()} == {"100000": 292.1, "200000": 475.8}
+    check = suite.check_target(suite.TARGETS[2], records)
+    assert check["steps"] == 200_000 and check["agent_steps"] == 100_000 and check["result"] == "met"
 
 
 def test_threads_and_keep_models_reach_every_run(suite, tmp_path):
