@@ -53,7 +53,7 @@ def run(config: dict) -> dict:
         learning_starts=config["learning_starts"] if learned else 0,
         gradient_steps=config["gradient_steps"],
         buffer_size=150_000,
-        dynamics_train_freq=0,  # Table I: the world model frozen after its first fit
+        dynamics_kwargs=dict(train_freq=0),  # Table I: the world model frozen after its first fit
         policy_kwargs=dict(net_arch=[64, 64, 32], planner_kwargs=PLANNERS[config["planner"]]),
         seed=config["seed"],
     )

@@ -31,7 +31,7 @@ def make_model(algo: str, seed: int):
             "MlpPolicy",
             env,
             learning_starts=500,
-            dynamics_train_freq=0,  # the world model frozen after its first fit, as in the paper
+            dynamics_kwargs=dict(train_freq=0),  # the world model frozen after its first fit, as in the paper
             gradient_steps=-1,
             train_freq=(1, "episode"),
             policy_kwargs=dict(

@@ -108,18 +108,18 @@ def _critic_values(policy: PIPPolicy, obs: np.ndarray) -> np.ndarray:
 
 @contextlib.contextmanager
 def _preserved_planner_state(policy: PIPPolicy) -> Iterator[None]:
-    """Restore the eval planner's warm-start memory and the policy's ``last_plan`` / ``last_disagreement`` on exit."""
-    planner = policy.eval_planner
-    warm_plan = None if planner.warm_plan is None else planner.warm_plan.clone()
-    warm_valid = None if planner.warm_valid is None else planner.warm_valid.clone()
+    """
+    The policy as it was, on exit: its state dict (what ``save`` keeps: the weights and both planners' warm-start
+    memories), its ``last_plan`` / ``last_disagreement`` and its training mode; the episodes a figure runs leave
+    the model's next ``predict`` as it would have been.
+    """
+    state = copy.deepcopy(policy.state_dict())
     last_plan, last_disagreement = policy.last_plan, policy.last_disagreement
     training = policy.training
     try:
         yield
     finally:
-        planner.warm_plan = warm_plan
-        if warm_valid is not None:
-            planner.warm_valid = warm_valid
+        policy.load_state_dict(state)
         policy.last_plan, policy.last_disagreement = last_plan, last_disagreement
         policy.set_training_mode(training)
 
@@ -166,7 +166,7 @@ def _best_imagined_states(policy: PIPPolicy, starts: np.ndarray, plan: Any, n_be
     plans = th.take_along_dim(plan.plans, best[:, :, None, None], dim=1)  # (B, n_best, N, A)
     obs = th.as_tensor(starts, dtype=th.float32, device=plans.device)
     with th.no_grad():
-        states = policy.imagine(obs, plans)
+        states = policy.imagine(obs, plans).states
     if states.dim() == 5:  # ensemble: (K, B, n_best, N, obs_dim)
         states = states.mean(dim=0)
     start = obs[:, None, None, :].expand(-1, n_best, 1, -1)

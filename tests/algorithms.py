@@ -32,7 +32,7 @@ def _defaults(model_class: type[BaseAlgorithm], env_id: str) -> dict[str, Any]:
         policy_kwargs["planner_kwargs"] = dict(FAST_PLANNER)
         if env_id == GRID:
             return dict(dynamics_model="perfect", learning_starts=0, policy_kwargs=policy_kwargs)
-        return dict(dynamics_model="learned", learning_starts=100, dynamics_epochs=2, policy_kwargs=policy_kwargs)
+        return dict(dynamics_model="learned", learning_starts=100, dynamics_kwargs=dict(epochs=2), policy_kwargs=policy_kwargs)
     return dict(learning_starts=30, batch_size=64, action_noise=0.01, policy_kwargs=policy_kwargs)
 
 

@@ -14,9 +14,8 @@ def ensemble_pip(bonus: float) -> PIP:
     model = PIP(
         GRID,
         dynamics_model="ensemble",
-        dynamics_kwargs=dict(n_members=3, net_arch=[16]),
+        dynamics_kwargs=dict(n_members=3, net_arch=[16], epochs=2),
         learning_starts=40,
-        dynamics_epochs=2,
         policy_kwargs=dict(SMALL, exploration_bonus=bonus),
         seed=0,
     )
@@ -40,7 +39,7 @@ def test_the_bonus_is_the_scaled_disagreement_and_only_while_exploring():
     policy = model.policy
     obs = th.rand(4, 2)
     plans = th.rand(4, 6, 3, 2) * 0.2 - 0.1
-    states = policy.imagine(obs, plans)
+    states = policy.imagine(obs, plans).states
     plain = policy.plan_values(obs, plans)
     explore = policy.plan_values(obs, plans, explore=True)
     disagreement = policy.step_disagreement(states)

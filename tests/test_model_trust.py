@@ -36,7 +36,7 @@ from sb3_pip.common.dynamics import (
     make_dynamics,
     replay_transitions,
 )
-from sb3_pip.common.reward_model import RewardModel
+from sb3_pip.common.world_model.reward import RewardModel
 
 GRID = "ContinuousGridWorld-v0"
 PENDULUM = "SparsePendulum-v0"
@@ -48,7 +48,7 @@ ENSEMBLE = dict(n_members=3, net_arch=[16])
 
 def small_pip(env=GRID, **kwargs) -> PIP:
     policy_kwargs = {"net_arch": [32, 32], "planner_kwargs": dict(FAST_PLANNER), **kwargs.pop("policy_kwargs", {})}
-    defaults = dict(learning_starts=50, dynamics_epochs=2, seed=0, policy_kwargs=policy_kwargs)
+    defaults = dict(learning_starts=50, dynamics_kwargs=dict(epochs=2), seed=0, policy_kwargs=policy_kwargs)
     defaults.update(kwargs)
     return PIP("MlpPolicy", env, **defaults)
 
@@ -95,7 +95,7 @@ def test_angle_pairs_stay_on_the_circle_and_the_clamp_still_applies(model_class,
 
 
 def test_angle_pairs_default_from_the_env_saved_and_overridable(tmp_path):
-    model = small_pip(PENDULUM, learning_starts=20, dynamics_epochs=1)
+    model = small_pip(PENDULUM, learning_starts=20, dynamics_kwargs=dict(epochs=1))
     assert model.policy.dynamics.angle_pairs == ((0, 1),)
     assert model.dynamics_kwargs["angle_pairs"] == ((0, 1),)
     model.save(tmp_path / "pip.zip")
@@ -163,7 +163,7 @@ def test_ensemble_aggregation_min_le_mean():
     obs = th.rand(4, 2, generator=generator)
     plans = 0.2 * th.rand(4, 6, 3, 2, generator=generator) - 0.1
     with th.no_grad():
-        members = policy.step_values(obs, plans, policy.imagine(obs, plans))  # (K, B, P, N)
+        members = policy.step_values(policy.imagine(obs, plans))  # (K, B, P, N)
         assert members.shape == (3, 4, 6, 3)
         results = {}
         for aggregation, penalty in [("mean", 1.0), ("min", 1.0), ("mean_std", 0.0), ("mean_std", 2.0)]:
@@ -180,9 +180,9 @@ def test_ensemble_aggregation_min_le_mean():
     planner = policy.planner
     flat = plans.reshape(4, 6, -1)
     policy.ensemble_aggregation = "min"
-    score_min = planner._score(lambda p: policy.plan_values(obs, p), flat)
+    score_min = planner.score(lambda p: policy.plan_values(obs, p), flat)
     policy.ensemble_aggregation = "mean"
-    score_mean = planner._score(lambda p: policy.plan_values(obs, p), flat)
+    score_mean = planner.score(lambda p: policy.plan_values(obs, p), flat)
     assert bool((score_min <= score_mean + 1e-6).all())
 
 
@@ -231,8 +231,8 @@ def test_ensemble_save_load_round_trip_and_disagreement_logged(tmp_path):
         ({"dynamics_kwargs": {"n_members": 3}}, "dynamics_kwargs"),
         ({"policy_kwargs": {"ensemble_aggregation": "max"}}, "ensemble_aggregation"),
         ({"policy_kwargs": {"disagreement_penalty": -1.0}}, "disagreement_penalty"),
-        ({"dynamics_patience": 0}, "dynamics_patience"),
-        ({"dynamics_validation_interval": 0}, "dynamics_validation_interval"),
+        ({"dynamics_kwargs": {"patience": 0}}, "dynamics_kwargs patience"),
+        ({"dynamics_kwargs": {"validation_interval": 0}}, "dynamics_kwargs validation_interval"),
         ({"reward_model": True, "policy_kwargs": {"planner_kwargs": dict(FAST_PLANNER, discount=1.0)}}, "discount"),
         ({"reward_model": True, "n_steps": 3}, "n_steps"),
     ],
@@ -303,18 +303,14 @@ def test_early_stopping_never_keeps_worse_weights():
 def test_online_dynamics_updates_use_validation_and_log(dynamics_model, dynamics_kwargs):
     model = small_pip(
         dynamics_model=dynamics_model,
-        dynamics_kwargs=dynamics_kwargs,
-        dynamics_train_freq=10,
-        dynamics_gradient_steps=30,
-        dynamics_patience=2,
-        dynamics_validation_interval=5,
+        dynamics_kwargs=dict(dynamics_kwargs, train_freq=10, gradient_steps=30, patience=2, validation_interval=5),
     )
     model.learn(100)
     weights = [p.detach().clone() for p in model.policy.dynamics.parameters()]
-    model.dynamics_trainer.last_update = model.num_timesteps - 20  # two updates due: up to 60 steps
-    result = model.dynamics_trainer.train_online(model.replay_buffer, model.num_timesteps, model.logger)
+    model.world_model.dynamics.trainer.last_update = model.num_timesteps - 20  # two updates due: up to 60 steps
+    result = model.world_model.dynamics.trainer.train_online(model.replay_buffer, model.num_timesteps, model.logger)
     assert 1 <= result["n_steps"] <= 60 and len(result["val_history"]) >= 2
-    assert model.dynamics_trainer.last_update == model.num_timesteps
+    assert model.world_model.dynamics.trainer.last_update == model.num_timesteps
     for key in ("train/dynamics_loss", "train/dynamics_val_loss", "train/dynamics_gradient_steps"):
         assert np.isfinite(model.logger.name_to_value[key]), key
     assert result["val_loss"] <= result["val_history"][0]
@@ -329,10 +325,10 @@ def test_reward_model_objective_equals_the_formula():
     gamma = 0.9
     model = small_pip(dynamics_model="perfect", learning_starts=0, reward_model=True, gamma=gamma)
     policy = model.policy
-    assert isinstance(policy.reward_net, RewardModel)
+    assert isinstance(policy.world_model.reward.model, RewardModel)
     assert policy.planner.discount == gamma and policy.eval_planner.discount == gamma
     policy.critic.values = lambda obs: 10.0 * obs[..., 0] - obs[..., 1]  # V(s) = 10 x - y
-    policy.reward_net.forward = lambda s, a, s2: s[..., 0] + 2.0 * a[..., 1] + 3.0 * s2[..., 1]  # r(s, a, s')
+    policy.world_model.reward.model.forward = lambda s, a, s2: s[..., 0] + 2.0 * a[..., 1] + 3.0 * s2[..., 1]  # r(s, a, s')
     transition = gym.make(GRID).unwrapped.transition
     obs = th.tensor([[0.2, 0.3], [0.9, 0.05]])
     plans = th.tensor(
@@ -343,7 +339,7 @@ def test_reward_model_objective_equals_the_formula():
     )  # (B=2, P=2, N=3, A=2)
     with th.no_grad():
         values = policy.plan_values(obs, plans)
-        scores = policy.planner._score(lambda p: policy.plan_values(obs, p), plans.reshape(2, 2, -1))
+        scores = policy.planner.score(lambda p: policy.plan_values(obs, p), plans.reshape(2, 2, -1))
     for b in range(2):
         for p in range(2):
             state, expected_steps = obs[b], []
@@ -360,10 +356,10 @@ def test_reward_model_objective_equals_the_formula():
 
     # the paper's objective stays the default: V of each predicted state, summed undiscounted
     paper = small_pip(dynamics_model="perfect", learning_starts=0, gamma=gamma)
-    assert paper.policy.reward_net is None and paper.policy.planner.discount == 1.0
+    assert paper.world_model.reward is None and paper.policy.planner.discount == 1.0
     paper.policy.critic.values = policy.critic.values
     with th.no_grad():
-        states = paper.policy.imagine(obs, plans)
+        states = paper.policy.imagine(obs, plans).states
         th.testing.assert_close(paper.policy.plan_values(obs, plans), 10.0 * states[..., 0] - states[..., 1])
 
 
@@ -398,20 +394,20 @@ def test_reward_model_scales_by_bounds_only_where_they_are_real():
 
 def test_reward_model_learns_saves_and_loads(tmp_path):
     model = small_pip(reward_model=True, reward_model_kwargs=dict(net_arch=[16]), gradient_steps=5)
-    weights = [p.detach().clone() for p in model.policy.reward_net.parameters()]
+    weights = [p.detach().clone() for p in model.world_model.reward.model.parameters()]
     model.learn(120)
-    assert not all(th.equal(a, b) for a, b in zip(weights, model.policy.reward_net.parameters(), strict=True))
+    assert not all(th.equal(a, b) for a, b in zip(weights, model.world_model.reward.model.parameters(), strict=True))
     model.train(gradient_steps=2, batch_size=16)
     assert np.isfinite(model.logger.name_to_value["train/reward_loss"])
     obs = np.array([0.45, 0.6], dtype=np.float32)
     model.save(tmp_path / "pip.zip")
     loaded = PIP.load(tmp_path / "pip.zip")
-    assert loaded.reward_model and loaded.policy.reward_net.net_arch == [16]
+    assert loaded.reward_model and loaded.world_model.reward.model.net_arch == [16]
     assert loaded.policy.planner.discount == loaded.gamma
     for name, tensor in model.policy.state_dict().items():
         th.testing.assert_close(loaded.policy.state_dict()[name], tensor, msg=name)
-    saved_state = model.policy.reward_optimizer.state_dict()["state"]
-    loaded_state = loaded.policy.reward_optimizer.state_dict()["state"]
+    saved_state = model.world_model.reward.optimizer.state_dict()["state"]
+    loaded_state = loaded.world_model.reward.optimizer.state_dict()["state"]
     assert saved_state.keys() == loaded_state.keys() and saved_state
     for key in saved_state:
         th.testing.assert_close(loaded_state[key]["exp_avg"], saved_state[key]["exp_avg"])
@@ -426,7 +422,7 @@ def test_reward_model_with_ensemble():
     obs = th.rand(3, 2)
     plans = 0.2 * th.rand(3, 5, 3, 2) - 0.1
     with th.no_grad():
-        assert model.policy.step_values(obs, plans, model.policy.imagine(obs, plans)).shape == (3, 3, 5, 3)
+        assert model.policy.step_values(model.policy.imagine(obs, plans)).shape == (3, 3, 5, 3)
         assert model.policy.plan_values(obs, plans).shape == (3, 5, 3)
 
 
@@ -437,20 +433,18 @@ def test_cuda_model_trust_options():
         device="cuda",
         learning_starts=100,
         dynamics_model="ensemble",
-        dynamics_kwargs=ENSEMBLE,
+        dynamics_kwargs=dict(ENSEMBLE, train_freq=50, gradient_steps=20),
         reward_model=True,
-        dynamics_train_freq=50,
-        dynamics_gradient_steps=20,
         policy_kwargs=dict(ensemble_aggregation="mean_std"),
     )
     model.learn(300)
     assert next(model.policy.dynamics.parameters()).device.type == "cuda"
     assert model.policy.dynamics._cos_index.device.type == "cuda"
-    assert next(model.policy.reward_net.parameters()).device.type == "cuda"
+    assert next(model.world_model.reward.model.parameters()).device.type == "cuda"
     assert model.policy.last_disagreement.device.type == "cuda"
     obs = th.as_tensor(gym.make(PENDULUM).reset(seed=0)[0], device="cuda")[None]
     with th.no_grad():
-        state = model.policy.imagine(obs, th.zeros(1, 4, 3, 1, device="cuda"))
+        state = model.policy.imagine(obs, th.zeros(1, 4, 3, 1, device="cuda")).states
     th.testing.assert_close(state[..., 0].hypot(state[..., 1]), th.ones(state.shape[:-1], device="cuda"))
     action, _ = model.predict(obs.cpu().numpy()[0], deterministic=True)
     assert action.shape == (1,)
@@ -525,7 +519,7 @@ def test_contract_a_module_with_loss_must_provide_the_rest():
         check_dynamics_module(module, GRID_OBS, GRID_ACT)
     # without loss the same module is fixed: accepted, never trained
     fixed = PIP(GRID, dynamics_model=PerfectDynamics(gym.make(GRID).unwrapped.transition), learning_starts=0)
-    assert fixed.dynamics_trainer is None
+    assert fixed.world_model.dynamics.trainer is None
     for model in (LearnedDynamics(GRID_OBS, GRID_ACT), EnsembleDynamics(GRID_OBS, GRID_ACT, n_members=2), Residual()):
         check_dynamics_module(model, GRID_OBS, GRID_ACT)  # the built-in models honour the contract
 
@@ -550,14 +544,14 @@ def test_contract_output_shapes():
 def test_user_module_with_the_training_contract_is_trained():
     module = Residual()
     weights = [p.detach().clone() for p in module.parameters()]
-    model = small_pip(dynamics_model=module, dynamics_train_freq=10, dynamics_gradient_steps=5)
-    assert isinstance(model.dynamics_trainer, DynamicsTrainer) and model.policy.dynamics_optimizer is not None
+    model = small_pip(dynamics_model=module, dynamics_kwargs=dict(train_freq=10, gradient_steps=5))
+    assert isinstance(model.world_model.dynamics.trainer, DynamicsTrainer) and model.world_model.dynamics.optimizer is not None
     model.learn(45)  # three episodes of random steps
     assert not bool(module.fitted)
     model.learn(100, reset_num_timesteps=False)
     assert bool(module.fitted) and module.normalizer_calls == 1
     assert not all(th.equal(a, b) for a, b in zip(weights, module.parameters(), strict=True))
-    assert model.dynamics_trainer.last_update > 50  # online updates ran after the first fit
+    assert model.world_model.dynamics.trainer.last_update > 50  # online updates ran after the first fit
 
 
 @pytest.mark.parametrize(
@@ -640,28 +634,26 @@ def test_trainer_on_its_own(tmp_path):
     assert DynamicsTrainer(model, schedule=FitSchedule(patience=2)).schedule == FitSchedule(patience=2)
     with pytest.raises(ValueError, match="not both"):
         DynamicsTrainer(model, schedule=FitSchedule(), epochs=3)
-    with pytest.raises(ValueError, match="dynamics_batch_size"):
-        FitSchedule.checked(prefix="dynamics_", batch_size=0)
+    with pytest.raises(ValueError, match="dynamics_kwargs batch_size"):
+        FitSchedule.checked(prefix="dynamics_kwargs ", batch_size=0)
     with pytest.raises(ValueError, match="action_space"):
         DynamicsTrainer(model).pretrain(buffer, 100)
 
 
-def test_online_schedule_survives_save_load_and_old_files(tmp_path, monkeypatch):
-    model = small_pip(dynamics_train_freq=7)
+def test_online_schedule_and_optimizer_survive_save_load(tmp_path):
+    model = small_pip(dynamics_kwargs=dict(train_freq=7))
     model.learn(80)
-    model.dynamics_trainer.last_update = 77
+    model.world_model.dynamics.trainer.last_update = 77
     model.save(tmp_path / "pip.zip")
     loaded = PIP.load(tmp_path / "pip.zip")
-    assert loaded.dynamics_trainer.last_update == 77 and loaded.dynamics_trainer.model is loaded.policy.dynamics
-    assert loaded.dynamics_trainer.optimizer is loaded.policy.dynamics_optimizer
-    # files written before the trainer existed: the counter was the algorithm's `_last_dynamics_update`
-    model._last_dynamics_update = 63
-    state_dicts = PIP._get_torch_save_params(model)[0]
-    monkeypatch.setattr(PIP, "_get_torch_save_params", lambda self: (state_dicts, []))  # no PyTorch variables
-    model.save(tmp_path / "old.zip")
-    monkeypatch.undo()
-    old = PIP.load(tmp_path / "old.zip")
-    assert old.dynamics_trainer.last_update == 63 and "_last_dynamics_update" not in vars(old)
+    assert (
+        loaded.world_model.dynamics.trainer.last_update == 77
+        and loaded.world_model.dynamics.trainer.model is loaded.policy.dynamics
+    )
+    assert loaded.world_model.dynamics.trainer.optimizer is loaded.world_model.dynamics.optimizer
+    saved = model.world_model.optimizer_group.state_dict()["dynamics.optimizer"]["state"]
+    restored = loaded.world_model.optimizer_group.state_dict()["dynamics.optimizer"]["state"]
+    assert saved.keys() == restored.keys() and all(th.equal(saved[k]["exp_avg"], restored[k]["exp_avg"]) for k in saved)
 
 
 def test_env_attributes_asked_without_killing_subprocess_workers():
@@ -676,7 +668,7 @@ def test_env_attributes_asked_without_killing_subprocess_workers():
             "MlpPolicy",
             env,
             learning_starts=10,
-            dynamics_epochs=1,
+            dynamics_kwargs=dict(epochs=1),
             policy_kwargs=dict(net_arch=[8], planner_kwargs=FAST_PLANNER),
         )
         model.learn(12)

@@ -208,7 +208,7 @@ def test_pip_plans_with_mppi_by_name(tmp_path):
     model = PIP(
         "ContinuousGridWorld-v0",
         learning_starts=30,
-        dynamics_epochs=1,
+        dynamics_kwargs=dict(epochs=1),
         seed=0,
         policy_kwargs=dict(net_arch=[16], planner_class="mppi", planner_kwargs=planner_kwargs),
     )
@@ -238,7 +238,9 @@ def test_rl_zoo_configuration_strings_name_mppi():
             "n_elites=2, n_iterations=LinearSchedule(3, 1), plan_length=3))"
         }
         policy_kwargs = evaluate_hyperparams(section)["policy_kwargs"]
-        model = PIP("ContinuousGridWorld-v0", learning_starts=10, dynamics_epochs=1, seed=0, policy_kwargs=policy_kwargs)
+        model = PIP(
+            "ContinuousGridWorld-v0", learning_starts=10, dynamics_kwargs=dict(epochs=1), seed=0, policy_kwargs=policy_kwargs
+        )
         assert isinstance(model.policy.planner, MPPIPlanner)
         assert model.policy.planner.current_n_iterations == 3
         model.learn(20)

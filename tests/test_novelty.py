@@ -6,7 +6,7 @@ import torch as th
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_pip import PIP
-from sb3_pip.common.novelty import RNDNovelty, add_intrinsic_reward
+from sb3_pip.common.world_model.novelty import RNDNovelty, add_intrinsic_reward
 from tests.algorithms import quick_model
 
 
@@ -88,20 +88,24 @@ def test_bad_intrinsic_reward_settings_are_named(kwargs, message):
 
 def test_off_by_default_and_nothing_changes():
     model = quick_model(PIP)
-    assert model.intrinsic_reward == 0.0 and model.novelty is None
+    assert model.intrinsic_reward == 0.0 and model.world_model.novelty is None
 
 
 def test_pip_learns_with_it_the_critic_sees_the_bonus_and_save_load_keeps_it(tmp_path):
     model = quick_model(PIP, intrinsic_reward=2.0)
     model.learn(60)
-    assert model.novelty is not None and float(model.novelty.obs_count) > 0
+    novelty = model.world_model.novelty
+    assert novelty is not None and float(novelty.rnd.obs_count) > 0
     assert "novelty" in model.phase_clock.seconds
     obs = th.as_tensor(np.random.default_rng(0).random((5, 2), dtype=np.float32))
     model.save(tmp_path / "m")
     loaded = PIP.load(tmp_path / "m", env=model.get_env())
     assert loaded.intrinsic_reward == 2.0
-    th.testing.assert_close(loaded.novelty(obs), model.novelty(obs))
-    th.testing.assert_close(loaded.novelty.error_scale, model.novelty.error_scale)
+    th.testing.assert_close(loaded.world_model.novelty(obs), novelty(obs))
+    th.testing.assert_close(loaded.world_model.novelty.rnd.error_scale, novelty.rnd.error_scale)
+    saved = novelty.rnd.optimizer.state_dict()["state"]
+    restored = loaded.world_model.novelty.rnd.optimizer.state_dict()["state"]
+    assert saved.keys() == restored.keys() and all(th.equal(saved[k]["exp_avg"], restored[k]["exp_avg"]) for k in saved)
     loaded.learn(20, reset_num_timesteps=False)  # the predictor's optimizer was restored too
     assert all(th.isfinite(p).all() for p in loaded.policy.parameters())
 
@@ -124,4 +128,4 @@ def test_the_critic_learns_the_bonus(monkeypatch):
     # the grid world pays 0 off the goal: every reward the critic saw is the bonus, >= 0 and some > 0
     rewards = th.cat(seen)
     assert bool((rewards >= 0).all()) and float(rewards.max()) > 0
-    assert float(rewards.max()) <= 3.0 * model.novelty.max_novelty + 1.0
+    assert float(rewards.max()) <= 3.0 * model.world_model.novelty.rnd.max_novelty + 1.0

@@ -24,7 +24,7 @@ FAST_PLANNER = dict(n_particles=10, n_iterations=2, plan_length=3, n_neighbors=5
 
 def small_pip(env=GRID, **kwargs) -> PIP:
     policy_kwargs = {**SMALL, "planner_kwargs": dict(FAST_PLANNER), **kwargs.pop("policy_kwargs", {})}
-    defaults = dict(learning_starts=50, dynamics_epochs=2, seed=0, policy_kwargs=policy_kwargs)
+    defaults = dict(learning_starts=50, dynamics_kwargs=dict(epochs=2), seed=0, policy_kwargs=policy_kwargs)
     defaults.update(kwargs)
     return PIP("MlpPolicy", env, **defaults)
 
@@ -55,7 +55,7 @@ class LinearModel(nn.Module):
         {"target_update_interval": 3},
         {"train_freq": 4, "gradient_steps": 2},
         {"train_freq": (1, "episode"), "gradient_steps": -1},
-        {"dynamics_train_freq": 20, "dynamics_gradient_steps": 2},
+        {"dynamics_kwargs": {"train_freq": 20, "gradient_steps": 2}},
         {"dynamics_kwargs": dict(net_arch=[16], clip_to_observation_space=False)},
         {"action_noise": NormalActionNoise(np.zeros(2), 0.1 * np.ones(2))},
         {"n_steps": 3},
@@ -70,7 +70,7 @@ def test_run(kwargs):
 
 
 def test_run_pendulum_with_paper_defaults_shape():
-    model = PIP(PENDULUM, learning_starts=100, dynamics_epochs=1, policy_kwargs=dict(net_arch=[32]))
+    model = PIP(PENDULUM, learning_starts=100, dynamics_kwargs=dict(epochs=1), policy_kwargs=dict(net_arch=[32]))
     # the environment's RBF grid of the paper (5x5x17) and Table I's planner are the defaults
     assert model.policy.critic.features_extractor.features_dim == 425
     planner = model.policy.planner
@@ -94,8 +94,11 @@ def test_default_construction_forms():
 
 
 def test_learned_dynamics_keeps_learning_online_by_default():
-    model = small_pip(learning_starts=90, dynamics_epochs=5)
-    assert (model.dynamics_train_freq, model.dynamics_gradient_steps) == (100, 100)
+    model = small_pip(learning_starts=90, dynamics_kwargs=dict(epochs=5))
+    assert (
+        model.world_model.dynamics.trainer.schedule.train_freq,
+        model.world_model.dynamics.trainer.schedule.gradient_steps,
+    ) == (100, 100)
     model.learn(91)
     weights = [p.detach().clone() for p in model.policy.dynamics.parameters()]
     model.learn(150, reset_num_timesteps=False)
@@ -103,7 +106,7 @@ def test_learned_dynamics_keeps_learning_online_by_default():
 
 
 def test_dynamics_pretrained_on_random_exploration_then_frozen():
-    model = small_pip(learning_starts=90, dynamics_epochs=60, dynamics_train_freq=0)
+    model = small_pip(learning_starts=90, dynamics_kwargs=dict(epochs=60, train_freq=0))
     dynamics = model.policy.dynamics
     assert not bool(dynamics.fitted)
     model.learn(90)
@@ -112,7 +115,9 @@ def test_dynamics_pretrained_on_random_exploration_then_frozen():
     assert bool(dynamics.fitted)
     weights = [p.detach().clone() for p in dynamics.parameters()]
     model.learn(150, reset_num_timesteps=False)
-    assert all(th.equal(a, b) for a, b in zip(weights, dynamics.parameters(), strict=False))  # frozen (dynamics_train_freq=0)
+    assert all(
+        th.equal(a, b) for a, b in zip(weights, dynamics.parameters(), strict=False)
+    )  # frozen (dynamics_kwargs=dict(train_freq=0))
     # the fitted model is far better than predicting no change on fresh transitions
     env = gym.make(GRID)
     obs, actions, next_obs = [], [], []
@@ -129,7 +134,7 @@ def test_dynamics_pretrained_on_random_exploration_then_frozen():
 
 
 def test_online_dynamics_learning_changes_weights():
-    model = small_pip(dynamics_train_freq=10, dynamics_gradient_steps=1)
+    model = small_pip(dynamics_kwargs=dict(train_freq=10, gradient_steps=1))
     model.learn(60)
     weights = [p.detach().clone() for p in model.policy.dynamics.parameters()]
     model.learn(100, reset_num_timesteps=False)
@@ -151,7 +156,7 @@ def test_critic_bootstraps_through_truncation_but_not_termination():
 
 
 def test_save_load_round_trip(tmp_path):
-    model = small_pip(dynamics_train_freq=25)
+    model = small_pip(dynamics_kwargs=dict(train_freq=25))
     model.learn(150)
     env = gym.make(GRID)
     obs, _ = env.reset(seed=1)
@@ -169,7 +174,7 @@ def test_save_load_round_trip(tmp_path):
         th.testing.assert_close(loaded.policy.state_dict()[name], tensor, msg=name)
     assert bool(loaded.policy.dynamics.fitted)
     assert loaded.policy.planner.plan_length == model.policy.planner.plan_length
-    assert loaded.dynamics_train_freq == 25
+    assert loaded.dynamics_kwargs["train_freq"] == 25 and loaded.world_model.dynamics.trainer.schedule.train_freq == 25
     assert loaded._current_progress_remaining == model._current_progress_remaining
 
     # learn() continues after load, without pretraining again
@@ -189,7 +194,7 @@ def test_schedule_state_survives_load(tmp_path):
 
 
 def test_dynamics_from_file(tmp_path):
-    model = small_pip(learning_starts=100, dynamics_epochs=3)
+    model = small_pip(learning_starts=100, dynamics_kwargs=dict(epochs=3))
     model.learn(110)
     path = tmp_path / "dynamics.pt"
     model.save_dynamics(path)
@@ -262,7 +267,7 @@ def test_evaluate_policy_and_eval_callback(tmp_path):
         ({"dynamics_model": 3}, "dynamics_model"),
         ({"learning_starts": 0}, "learning_starts"),
         ({"tau": 0.0}, "tau"),
-        ({"dynamics_train_freq": -1}, "dynamics_train_freq"),
+        ({"dynamics_kwargs": {"train_freq": -1}}, "dynamics_kwargs train_freq"),
     ],
 )
 def test_bad_arguments(kwargs, match):

@@ -148,7 +148,7 @@ TINY_CONFS = {
   train_freq: [1, "episode"]
   batch_size: 32
   learning_starts: 60
-  dynamics_epochs: 2
+  dynamics_kwargs: {{epochs: 2}}
 {PENDULUM}:
   n_timesteps: 300
   policy: MlpPolicy
@@ -156,7 +156,7 @@ TINY_CONFS = {
   train_freq: [1, "episode"]
   batch_size: 32
   learning_starts: 100
-  dynamics_epochs: 2
+  dynamics_kwargs: {{epochs: 2}}
 """,
     "cacla": f"""
 {GRID}:

@@ -84,7 +84,7 @@ def test_the_phase_clock_adds_up_each_phase() -> None:
 
 
 def test_pip_times_planning_critic_and_dynamics() -> None:
-    model = quick_model(PIP, PENDULUM, reward_model=True, dynamics_train_freq=50, dynamics_gradient_steps=2)
+    model = quick_model(PIP, PENDULUM, reward_model=True, dynamics_kwargs=dict(train_freq=50, gradient_steps=2))
     model.learn(300)
     seconds = model.phase_clock.seconds
     assert {"planning", "critic", "reward_model", "dynamics"} <= set(seconds)
@@ -102,7 +102,7 @@ class KeysWritten(KVWriter):
 
 
 def test_the_phases_reach_the_logs_as_time_keys() -> None:
-    model = quick_model(PIP, PENDULUM, dynamics_train_freq=50, dynamics_gradient_steps=2)
+    model = quick_model(PIP, PENDULUM, dynamics_kwargs=dict(train_freq=50, gradient_steps=2))
     written = KeysWritten()
     model.set_logger(Logger(folder=None, output_formats=[written]))
     model.learn(400, log_interval=1)

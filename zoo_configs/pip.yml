@@ -30,7 +30,7 @@ ContinuousGridWorld-v0:
   reward_model: true
   dynamics_model: learned
   learning_starts: 300  # random steps (20 episodes) the world model is fitted on
-  dynamics_train_freq: 0  # the world model stays as first fitted (PIP's default keeps it learning online)
+  dynamics_kwargs: {train_freq: 0}  # the world model stays as first fitted (PIP's default keeps it learning online)
 
 SparsePendulum-v0:
   n_timesteps: 20000  # 200 episodes x 100 steps (Table I: 2e4 episodes)
@@ -52,8 +52,7 @@ SparsePendulum-v0:
   # the world model keeps learning from the replay buffer, once per episode (up to 100 gradient steps, early stopping
   # on a held-out split); Table I freezes it after pretraining. Random exploration rarely brings the pendulum up, so a
   # frozen model is poor exactly where the swing-up must balance (docs/results.md)
-  dynamics_train_freq: 100
-  dynamics_gradient_steps: 100
+  dynamics_kwargs: {train_freq: 100, gradient_steps: 100}
 
 MountainCarContinuous-v0:
   n_timesteps: 20000

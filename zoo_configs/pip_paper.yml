@@ -22,7 +22,7 @@ ContinuousGridWorld-v0:
   gradient_steps: 1  # paper, Algorithm 1: one batch update per episode
   tau: 1.0  # not in Table I: the critic bootstraps from itself (no target network), as in the paper's code
   dynamics_model: learned  # paper: a world model pretrained without reward from random exploration, then frozen
-  dynamics_train_freq: 0  # frozen after that first fit, as in the paper (PIP's default keeps it learning online)
+  dynamics_kwargs: {train_freq: 0}  # frozen after that first fit, as in the paper (PIP's default keeps it learning online)
   learning_starts: 1000  # not in Table I: random-exploration steps the world model is fitted on
 
 SparsePendulum-v0:
@@ -41,5 +41,5 @@ SparsePendulum-v0:
   gradient_steps: 1  # paper, Algorithm 1: one batch update per episode
   tau: 1.0  # not in Table I: the critic bootstraps from itself (no target network), as in the paper's code
   dynamics_model: learned  # paper: a world model pretrained without reward from random exploration, then frozen
-  dynamics_train_freq: 0  # frozen after that first fit, as in the paper (PIP's default keeps it learning online)
+  dynamics_kwargs: {train_freq: 0}  # frozen after that first fit, as in the paper (PIP's default keeps it learning online)
   learning_starts: 1000  # not in Table I: random-exploration steps the world model is fitted on

@@ -16,19 +16,27 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from torch import nn
 
-from sb3_pip.common.checks import build_with, check_bool, check_kwargs, check_real
-from sb3_pip.common.dynamics import (
-    DYNAMICS_CHOICES,
-    LEARNED_DYNAMICS,
-    DeltaDynamics,
-    DynamicsTrainer,
-    FitSchedule,
-    make_dynamics,
-)
-from sb3_pip.common.novelty import RNDNovelty, add_intrinsic_reward
+from sb3_pip.common.checks import check_bool, check_kwargs, check_real
+from sb3_pip.common.dynamics import DYNAMICS_CHOICES, LEARNED_DYNAMICS, DeltaDynamics, FitSchedule, make_dynamics
 from sb3_pip.common.off_policy import ValueCriticAlgorithm, env_attr
 from sb3_pip.common.value_critic import td0_critic_step
+from sb3_pip.common.world_model import FitContext, WorldModel, get_part_class, split_dynamics_kwargs
+from sb3_pip.common.world_model.dynamics import FIT_SETTINGS
 from sb3_pip.pip.policies import MlpPolicy, PIPPolicy
+
+#: the model-fit arguments of earlier versions and their place in ``dynamics_kwargs`` now
+RENAMED_ARGUMENTS = {f"dynamics_{name}": name for name in FIT_SETTINGS}
+
+
+def reject_renamed_arguments(algorithm: str, arguments: dict[str, Any]) -> None:
+    """A ``TypeError`` for arguments of earlier versions (naming the new spelling) or unknown ones (as Python's)."""
+    for name, value in arguments.items():
+        if name in RENAMED_ARGUMENTS:
+            raise TypeError(
+                f"{algorithm}() takes the dynamics model's fit settings in one argument now: write "
+                f"dynamics_kwargs=dict({RENAMED_ARGUMENTS[name]}={value!r}) instead of {name}={value!r}."
+            )
+        raise TypeError(f"{algorithm}.__init__() got an unexpected keyword argument {name!r}")
 
 
 class PIP(ValueCriticAlgorithm):
@@ -49,7 +57,12 @@ class PIP(ValueCriticAlgorithm):
     episode; PSO with 50 particles, 3 iterations, c1 = c2 = 1.4, w = 0.7, 20 neighbours, plans of 5 steps; a learned
     dynamics model fitted on the ``learning_starts`` random steps that keeps learning online from the replay buffer
     (up to 100 gradient steps every 100 environment steps, with early stopping). Planner settings go through
-    ``policy_kwargs=dict(planner_kwargs=dict(...))``, the critic's through ``policy_kwargs=dict(net_arch=...)``.
+    ``policy_kwargs=dict(planner_kwargs=dict(...))``, the critic's through ``policy_kwargs=dict(net_arch=...)``, the
+    dynamics model's (and its fit's) through ``dynamics_kwargs=dict(...)``.
+
+    Every model of the environment (dynamics, reward model, novelty) is a part of one
+    :class:`~sb3_pip.common.world_model.WorldModel` (``policy.world_model``): the planner unrolls plans through it,
+    :meth:`train` fits it once per update after the critic's steps, and it is saved with the policy.
 
     :param policy: the policy (``"MlpPolicy"`` or :class:`PIPPolicy`); an environment id given here with no ``env``
         is taken as the environment (``PIP("SparsePendulum-v0")``)
@@ -69,27 +82,24 @@ class PIP(ValueCriticAlgorithm):
         on its own bootstrap resample; see ``ensemble_aggregation`` of :class:`PIPPolicy`), ``"perfect"`` (the
         environment's ``transition``), a file written by :meth:`save_dynamics`, or a ``torch.nn.Module`` honouring the
         contract of :mod:`sb3_pip.common.dynamics.base` (trained when it defines ``loss``)
-    :param dynamics_kwargs: keyword arguments of :class:`~sb3_pip.common.dynamics.LearnedDynamics` or
-        :class:`~sb3_pip.common.dynamics.EnsembleDynamics`; ``angle_pairs`` defaults to the environment's
-        ``observation_angle_pairs`` (predictions kept on the unit circle)
-    :param dynamics_learning_rate: learning rate of the dynamics model
-    :param dynamics_epochs: epochs of its first fit, on the random-exploration data
-    :param dynamics_batch_size: minibatch size of its fits
-    :param dynamics_validation_fraction: share of the transitions held out of its fits (fixed replay-buffer positions),
-        for ``train/dynamics_val_loss`` and early stopping
-    :param dynamics_train_freq: environment steps between its online updates (``0``: frozen after the first fit, as in
-        the paper)
-    :param dynamics_gradient_steps: most gradient steps of an online update, per update due
-    :param dynamics_patience: validation checks without improvement that end an online update (best weights kept)
-    :param dynamics_validation_interval: gradient steps between the validation checks of an online update
+    :param dynamics_kwargs: the dynamics model's settings, in one dict (as SB3's ``replay_buffer_kwargs``). Its fit:
+        ``learning_rate`` (1e-3), ``epochs`` of the first fit on the random-exploration data (50), ``batch_size`` (256),
+        ``validation_fraction`` held out of every fit, for ``train/dynamics_val_loss`` and early stopping (0.1),
+        ``train_freq``: environment steps between online updates (100; ``0``: frozen after the first fit, as in the
+        paper), ``gradient_steps``: most gradient steps of an online update, per update due (100), ``patience``:
+        validation checks without improvement that end an online update (5), ``validation_interval``: gradient steps
+        between those checks (10). Any other key goes to the learned model's class
+        (:class:`~sb3_pip.common.dynamics.LearnedDynamics`, :class:`~sb3_pip.common.dynamics.EnsembleDynamics`:
+        ``net_arch``, ``n_members`` ...); ``angle_pairs`` defaults to the environment's ``observation_angle_pairs``
+        (predictions kept on the unit circle)
     :param reward_model: learn a reward model ``r_hat(s, a, s')`` with the critic (``train/reward_loss``) and score plans
         as ``sum_{n<N} gamma^n r_hat_n + gamma^N V(s_N)`` (TD-MPC, LOOP) instead of the sum of ``V``
-    :param reward_model_kwargs: keyword arguments of :class:`~sb3_pip.common.reward_model.RewardModel`
+    :param reward_model_kwargs: keyword arguments of :class:`~sb3_pip.common.world_model.reward.RewardModel`
     :param intrinsic_reward: weight ``>= 0`` of an intrinsic reward for exploring: the critic learns each transition's
         reward plus this times the novelty of its next observation (random network distillation,
-        :class:`~sb3_pip.common.novelty.RNDNovelty`, about 1 on familiar states, at most 5), so the values of unexplored states
-        rise and plans head there; the reward model learns the environment's rewards only. ``0``: off
-    :param intrinsic_reward_kwargs: keyword arguments of :class:`~sb3_pip.common.novelty.RNDNovelty`
+        :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`, about 1 on familiar states, at most 5), so the values of
+        unexplored states rise and plans head there; the reward model learns the environment's rewards only. ``0``: off
+    :param intrinsic_reward_kwargs: keyword arguments of :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`
     :param action_noise: optional extra noise on the planned actions (exploration comes from the planner)
     :param replay_buffer_class: replay buffer class (``None``: SB3's ``ReplayBuffer``)
     :param replay_buffer_kwargs: its keyword arguments
@@ -129,14 +139,6 @@ class PIP(ValueCriticAlgorithm):
         target_update_interval: int = 1,
         dynamics_model: str | nn.Module = "learned",
         dynamics_kwargs: dict[str, Any] | None = None,
-        dynamics_learning_rate: float = 1e-3,
-        dynamics_epochs: int = 50,
-        dynamics_batch_size: int = 256,
-        dynamics_validation_fraction: float = 0.1,
-        dynamics_train_freq: int = 100,
-        dynamics_gradient_steps: int = 100,
-        dynamics_patience: int = 5,
-        dynamics_validation_interval: int = 10,
         reward_model: bool = False,
         reward_model_kwargs: dict[str, Any] | None = None,
         intrinsic_reward: float = 0.0,
@@ -155,24 +157,42 @@ class PIP(ValueCriticAlgorithm):
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
+        **renamed: Any,  # only to name the new spelling of an earlier argument: every other name is a TypeError
     ) -> None:
-        super().__init__(**self._base_arguments(locals()))
+        reject_renamed_arguments(type(self).__name__, renamed)
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            target_update_interval=target_update_interval,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+            skip_non_finite=skip_non_finite,
+            torch_threads=torch_threads,
+        )
         self.dynamics_model = dynamics_model
         self.dynamics_kwargs = check_kwargs(dynamics_kwargs, "dynamics_kwargs")
-        self.dynamics_learning_rate = dynamics_learning_rate
-        self.dynamics_epochs = dynamics_epochs
-        self.dynamics_batch_size = dynamics_batch_size
-        self.dynamics_validation_fraction = dynamics_validation_fraction
-        self.dynamics_train_freq = dynamics_train_freq
-        self.dynamics_gradient_steps = dynamics_gradient_steps
-        self.dynamics_patience = dynamics_patience
-        self.dynamics_validation_interval = dynamics_validation_interval
         self.reward_model = reward_model
         self.reward_model_kwargs = check_kwargs(reward_model_kwargs, "reward_model_kwargs")
         self.intrinsic_reward = intrinsic_reward
         self.intrinsic_reward_kwargs = check_kwargs(intrinsic_reward_kwargs, "intrinsic_reward_kwargs")
-        self.novelty: RNDNovelty | None = None
-        self.dynamics_trainer: DynamicsTrainer | None = None
         self._env_id: str | None = getattr(env_attr(self.env, "spec"), "id", None)
         if _init_setup_model:
             if self._dynamics_is_learned() and isinstance(learning_starts, int) and learning_starts < 2:
@@ -188,9 +208,10 @@ class PIP(ValueCriticAlgorithm):
     def _dynamics_is_learned(self) -> bool:
         return isinstance(self.dynamics_model, str) and self.dynamics_model in LEARNED_DYNAMICS
 
-    def _dynamics_settings(self) -> dict[str, Any]:
-        """The settings of the :class:`~sb3_pip.common.dynamics.DynamicsTrainer` (the ``dynamics_*`` arguments)."""
-        return {name: getattr(self, f"dynamics_{name}") for name in FitSchedule.names()}
+    @property
+    def world_model(self) -> WorldModel:
+        """Every model of the environment PIP plans with (``policy.world_model``)."""
+        return self.policy.planning_model
 
     def _check_arguments(self) -> None:
         self._check_critic_arguments()
@@ -199,8 +220,9 @@ class PIP(ValueCriticAlgorithm):
                 "optimize_memory_usage=True does not keep next observations at episode ends, which the learned "
                 "dynamics model is fitted on: set optimize_memory_usage=False."
             )
-        check_real(self.dynamics_learning_rate, "dynamics_learning_rate", 0.0, low_open=True, hint=": e.g. 1e-3")
-        check_bool(self.reward_model, "reward_model")
+        if check_bool(self.reward_model, "reward_model"):
+            hint = ": with reward_model=True it is also the planner's discount, in (0, 1], e.g. 0.95"
+            check_real(self.gamma, "gamma", 0.0, 1.0, low_open=True, hint=hint)
         if self.action_noise is not None and not isinstance(self.action_noise, ActionNoise):
             raise ValueError(
                 f"action_noise must be None or an ActionNoise (e.g. NormalActionNoise), got {self.action_noise!r}: PIP "
@@ -217,55 +239,52 @@ class PIP(ValueCriticAlgorithm):
                     "n-step returns: set n_steps=1."
                 )
 
-    def _make_dynamics(self) -> nn.Module:
+    def _make_dynamics(self, model_kwargs: dict[str, Any]) -> nn.Module:
         """The dynamics model (:func:`~sb3_pip.common.dynamics.make_dynamics`); a model file's kind and arguments
         become ``dynamics_model`` and ``dynamics_kwargs`` (its weights now travel in the policy)."""
         env = self.env
         if env is None and self.dynamics_model == "perfect" and self._env_id is not None:  # load() without env=
             env = gym.make(self._env_id)
-        model = make_dynamics(self.dynamics_model, self.observation_space, self.action_space, self.dynamics_kwargs, env)
+        model = make_dynamics(self.dynamics_model, self.observation_space, self.action_space, model_kwargs, env)
         if isinstance(self.dynamics_model, str) and self.dynamics_model not in DYNAMICS_CHOICES:
+            fit = {name: value for name, value in self.dynamics_kwargs.items() if name in FIT_SETTINGS}
+            constructor = model.constructor_kwargs()
             self.dynamics_kwargs = {
-                k: v for k, v in model.constructor_kwargs().items() if k not in ("observation_space", "action_space")
+                **fit,
+                **{k: v for k, v in constructor.items() if k not in ("observation_space", "action_space")},
             }
             self.dynamics_model = model.kind
         return model
 
+    def _make_world_model(self, dynamics: nn.Module, learning_rate: float, schedule: FitSchedule) -> WorldModel:
+        """The world model: the dynamics part, then a reward model and a novelty part where PIP's arguments ask for
+        them (each built from :data:`~sb3_pip.common.world_model.registry.PARTS`)."""
+        spaces_ = (self.observation_space, self.action_space)
+        parts = {}
+        if self.reward_model:
+            optimizer = {"optimizer_class": self.policy.optimizer_class, "optimizer_kwargs": self.policy.optimizer_kwargs}
+            parts["reward_model"] = dict(discount=self.gamma, learning_rate=self.lr_schedule(1), **optimizer)
+            parts["reward_model"].update(self.reward_model_kwargs)
+        if self.intrinsic_reward > 0:
+            parts["novelty"] = dict(weight=self.intrinsic_reward, **self.intrinsic_reward_kwargs)
+        dynamics_part = get_part_class("dynamics")(*spaces_, model=dynamics, learning_rate=learning_rate, schedule=schedule)
+        others = [get_part_class(name)(*spaces_, **kwargs) for name, kwargs in parts.items()]
+        return WorldModel(dynamics_part, others).to(self.device)  # type: ignore[arg-type]
+
     def _setup_model(self) -> None:
         self._check_arguments()
-        schedule = FitSchedule.checked(prefix="dynamics_", **self._dynamics_settings())
+        learning_rate, schedule, model_kwargs = split_dynamics_kwargs(self.dynamics_kwargs)
         self._default_features_kwargs()
-        if self._dynamics_is_learned() and "angle_pairs" not in self.dynamics_kwargs:
+        if self._dynamics_is_learned() and "angle_pairs" not in model_kwargs:
             # the environment's angle-like observation pairs stay on their circle (stored, so saved)
             pairs = env_attr(self.env, "observation_angle_pairs")
             if pairs is not None:
-                self.dynamics_kwargs["angle_pairs"] = tuple((int(c), int(s)) for c, s in pairs)
-        self.set_random_seed(self.seed)
-        dynamics = self._make_dynamics()
-        user_policy_kwargs = self.policy_kwargs
-        self.policy_kwargs = {
-            "dynamics_learning_rate": self.dynamics_learning_rate,
-            "reward_model": self.reward_model,
-            "reward_model_kwargs": self.reward_model_kwargs,
-            "gamma": self.gamma,
-            **user_policy_kwargs,
-        }
-        self.policy_kwargs["dynamics_model"] = dynamics
-        try:
-            super()._setup_model()
-        finally:
-            self.policy_kwargs = user_policy_kwargs
+                model_kwargs["angle_pairs"] = self.dynamics_kwargs["angle_pairs"] = tuple((int(c), int(s)) for c, s in pairs)
+        self.set_random_seed(self.seed)  # the dynamics model's weights, then the critic's (SB3 seeds again)
+        dynamics = self._make_dynamics(model_kwargs)
+        super()._setup_model()
+        self.policy.set_world_model(self._make_world_model(dynamics, learning_rate, schedule))
         self.policy.update_progress(self._current_progress_remaining)
-        if self.policy.dynamics_is_trainable:
-            optimizer = self.policy.dynamics_optimizer
-            self.dynamics_trainer = DynamicsTrainer(dynamics, optimizer, self.action_space, schedule=schedule)
-            # load(): files written before the trainer existed hold its counter as `_last_dynamics_update`
-            self.dynamics_trainer.last_update = self.__dict__.pop("_last_dynamics_update", 0)
-        if self.intrinsic_reward > 0:
-            obs_dim = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
-            self.novelty = build_with(RNDNovelty, "intrinsic_reward_kwargs", obs_dim, **self.intrinsic_reward_kwargs).to(
-                self.device
-            )
 
     # --- acting ---------------------------------------------------------------------------------------------------
 
@@ -279,7 +298,7 @@ class PIP(ValueCriticAlgorithm):
 
     def _maybe_pretrain_dynamics(self, step_follows: bool) -> None:
         """The first fit of a trainable model: once ``learning_starts`` random steps are in, before a planned step."""
-        model_due = self.dynamics_trainer is not None and not bool(self.policy.dynamics.fitted)
+        model_due = not self.world_model.dynamics.is_fitted
         if model_due and step_follows and self.num_timesteps >= self.learning_starts:
             self.pretrain_dynamics()
 
@@ -303,50 +322,37 @@ class PIP(ValueCriticAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         self.policy.set_training_mode(True)
-        reward_net, reward_optimizer = self.policy.reward_net, self.policy.reward_optimizer
-        self._update_learning_rate([self.policy.optimizer] + ([reward_optimizer] if reward_optimizer is not None else []))
+        world_model = self.world_model
+        self._update_learning_rate([self.policy.optimizer, *world_model.scheduled_optimizers()])
         critic, critic_target = self.policy.critic, self.policy.critic_target
         target = self._bootstrap_critic(critic, critic_target)
-        losses, reward_losses, clock = [], [], self.phase_clock
+        losses, batches, clock = [], [], self.phase_clock
         for _ in range(gradient_steps):
             self._n_updates += 1
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            # Intrinsic reward: the novelty of s' added to r for the critic, one step of the novelty predictor
-            if self.novelty is not None:
-                with clock.phase("novelty"):
-                    critic_data = add_intrinsic_reward(replay_data, self.novelty, self.intrinsic_reward)
-            else:
-                critic_data = replay_data
+            batches.append(replay_data)
+            # The minibatch as the world model shapes it: the intrinsic reward of its novelty part, when there is one
+            critic_data = world_model.shape_batch(replay_data, clock)
             with clock.phase("critic"):
                 # Critic: one TD(0) step on (r + gamma (1 - done) V_target(s') - V(s))^2
                 losses.append(td0_critic_step(critic, target, self.policy.optimizer, critic_data, self.gamma)[0])
                 # Target network: Polyak update every target_update_interval steps (when there is one)
                 self._update_target_network(critic, critic_target)
-            # Reward model: one regression step on the same minibatch
-            if reward_net is not None and reward_optimizer is not None:
-                with clock.phase("reward_model"):
-                    reward_losses.append(reward_net.fit_step(reward_optimizer, replay_data))
         self.policy.set_training_mode(False)
 
-        # Dynamics model: an online update on the replay buffer, when one is due
-        if self.dynamics_trainer is not None:
-            with clock.phase("dynamics"):
-                self.dynamics_trainer.train_online(self.replay_buffer, self.num_timesteps, self.logger)  # type: ignore[arg-type]
+        # World model: a reward model learns from the same minibatches, the dynamics model from the replay buffer
+        # (an online update, when one is due)
+        world_model.update(self.replay_buffer, batches, FitContext(self.num_timesteps, self.logger), clock)  # type: ignore[arg-type]
         clock.record(self.logger)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if losses:
             self.logger.record("train/critic_loss", float(np.mean(losses)))
-        if reward_losses:
-            self.logger.record("train/reward_loss", float(np.mean(reward_losses)))
 
     def pretrain_dynamics(self) -> dict[str, float]:
         """Fit the learned dynamics model on everything in the replay buffer (the random-exploration data)."""
-        if self.dynamics_trainer is None:
-            raise ValueError(f"The dynamics model ({type(self.policy.dynamics).__name__}) has nothing to fit.")
-        buffer = self.replay_buffer
-        with self.phase_clock.phase("dynamics"):
-            return self.dynamics_trainer.pretrain(buffer, self.num_timesteps, self.seed, self.logger, self.verbose)  # type: ignore[arg-type]
+        context = FitContext(self.num_timesteps, self.logger, self.seed, self.verbose)
+        return self.world_model.pretrain(self.replay_buffer, context, self.phase_clock)  # type: ignore[arg-type]
 
     def save_dynamics(self, path: str | os.PathLike) -> None:
         """Save the learned dynamics model (single or ensemble) alone, to reuse it in other runs
@@ -356,12 +362,5 @@ class PIP(ValueCriticAlgorithm):
         self.policy.dynamics.save(path)
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        # the trainer is rebuilt around the policy's model; its schedule counter is saved as a tensor
-        state_dicts = ["policy", "policy.optimizer"]
-        if self.policy.dynamics_optimizer is not None:
-            state_dicts.append("policy.dynamics_optimizer")
-        if self.policy.reward_optimizer is not None:
-            state_dicts.append("policy.reward_optimizer")
-        if self.novelty is not None:
-            state_dicts += ["novelty", "novelty.optimizer"]
-        return state_dicts, ["dynamics_trainer._last_update"] if self.dynamics_trainer is not None else []
+        # the world model's weights are in the policy's state dict, its optimizers one group
+        return ["policy", "policy.optimizer", "policy.world_model.optimizer_group"], []

@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -15,50 +15,38 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_pip.common.checks import build_with, check_bool, check_int_arg, check_kwargs, check_layers, check_real
-from sb3_pip.common.dynamics import is_ensemble, is_trainable, unroll
+from sb3_pip.common.checks import build_with, check_int_arg, check_kwargs, check_layers
 from sb3_pip.common.features import RBFFeaturesExtractor
 from sb3_pip.common.planners import BasePlanner, PlanResult, get_planner_class
-from sb3_pip.common.reward_model import RewardModel
 from sb3_pip.common.value_critic import ValueCritic, ValueCriticPolicy, make_value_critic
+from sb3_pip.common.world_model import Imagination, WorldModel
 
 ENSEMBLE_AGGREGATIONS = ("mean", "min", "mean_std")
 
 
-def check_policy_arguments(
-    net_arch: Any,
-    planner_kwargs: Any,
-    dynamics_learning_rate: Any,
-    planner_seed: Any,
-    reward_model: Any,
-    reward_model_kwargs: Any,
-    gamma: Any,
-) -> None:
+def check_policy_arguments(net_arch: Any, planner_kwargs: Any, planner_seed: Any) -> None:
     """The types and ranges of :class:`PIPPolicy`'s arguments, each with a ``ValueError`` naming it."""
     if net_arch is not None:
         check_layers(net_arch, "net_arch")
     check_kwargs(planner_kwargs, "planner_kwargs")
-    check_real(dynamics_learning_rate, "dynamics_learning_rate", 0.0, low_open=True, hint=": e.g. 1e-3")
     check_int_arg(planner_seed, "planner_seed")
-    if check_bool(reward_model, "reward_model"):
-        hint = ": with reward_model=True it is also the planner's discount, in (0, 1], e.g. 0.95"
-        check_real(gamma, "gamma", 0.0, 1.0, low_open=True, hint=hint)
-    else:
-        check_real(gamma, "gamma", 0.0, 1.0, hint=": the discount factor, e.g. 0.95")
-    check_kwargs(reward_model_kwargs, "reward_model_kwargs")
 
 
 class PIPPolicy(ValueCriticPolicy):
     """
-    Policy of PIP: a planner optimises action sequences through a dynamics model, scores them with the critic
-    ``V(s)`` summed over the predicted states, and returns the first action of the best plan.
+    Policy of PIP: a planner optimises action sequences through the world model
+    (:class:`~sb3_pip.common.world_model.WorldModel`), scores them with the critic ``V(s)`` summed over the predicted
+    states, and returns the first action of the best plan.
 
     Planning objective (:meth:`plan_values`, per-step values the planner sums with its ``discount``): by default the
-    paper's ``v_n = V(s_{n+1})`` for the ``N`` predicted states. With ``reward_model=True`` it is TD-MPC's and LOOP's
-    ``sum_{n<N} gamma^n r_hat(s_n, a_n, s_{n+1}) + gamma^N V(s_N)``, given to the planner as ``v_n = r_hat_n``
-    (``n < N - 1``), ``v_{N-1} = r_hat_{N-1} + gamma V(s_N)`` with the planner's ``discount`` set to ``gamma``. With
-    an ensemble dynamics model (``dynamics.is_ensemble``) each member unrolls the plan on its own and the per-step
-    values are aggregated over the members (``ensemble_aggregation``).
+    paper's ``v_n = V(s_{n+1})`` for the ``N`` predicted states. With a reward model in the world model it is TD-MPC's
+    and LOOP's ``sum_{n<N} gamma^n r_hat(s_n, a_n, s_{n+1}) + gamma^N V(s_N)``, given to the planner as
+    ``v_n = r_hat_n`` (``n < N - 1``), ``v_{N-1} = r_hat_{N-1} + gamma V(s_N)`` with the planner's ``discount`` set to
+    ``gamma`` (the reward part's ``discount``). With an ensemble dynamics model (``dynamics_is_ensemble``) each member
+    unrolls the plan on its own and the per-step values are aggregated over the members (``ensemble_aggregation``).
+
+    The world model is given at construction or, as :class:`~sb3_pip.PIP` does once SB3 has built the policy, by
+    :meth:`set_world_model`; the planners are built with it.
 
     Two planner instances keep separate warm-start memories: ``planner`` for exploring (``deterministic=False``,
     training rollouts) and ``eval_planner`` for ``deterministic=True`` (evaluation), whose random numbers come from one
@@ -81,17 +69,13 @@ class PIPPolicy(ValueCriticPolicy):
     :param planner_class: a :class:`~sb3_pip.common.planners.BasePlanner` subclass or its name (``"pso"``, ``"cem"``)
     :param planner_kwargs: keyword arguments of the planner (e.g. ``n_particles``, ``n_iterations``, ``plan_length``,
         ``c1``, ``c2``, ``w``, ``n_neighbors``, ``discount``, ``warm_start``)
-    :param dynamics_model: the module ``(obs, action) -> next_obs`` the planner unrolls (built by :class:`~sb3_pip.PIP`)
-    :param dynamics_learning_rate: learning rate of the dynamics model's optimizer (when it has a ``loss`` to train)
+    :param world_model: the world model the planner unrolls (``None``: given later by :meth:`set_world_model`, as
+        :class:`~sb3_pip.PIP` does)
     :param planner_seed: seed of the per-row generators of ``deterministic=True`` planning (:meth:`row_generators`)
     :param ensemble_aggregation: how per-step values of an ensemble's members are combined: ``"mean"``, ``"min"``
         (pessimistic) or ``"mean_std"`` (mean minus ``disagreement_penalty`` times their standard deviation); ignored
         without an ensemble
     :param disagreement_penalty: weight of the members' standard deviation in ``"mean_std"``, >= 0
-    :param reward_model: plan with a learned reward model ``r_hat(s, a, s')`` (:class:`~sb3_pip.common.reward_model.
-        RewardModel`, trained by :class:`~sb3_pip.PIP`) plus ``gamma^N V(s_N)``, instead of the paper's sum of ``V``
-    :param reward_model_kwargs: keyword arguments of the reward model (``net_arch``, ``activation_fn``)
-    :param gamma: discount of the reward-model objective (PIP passes its own); the planner's ``discount`` must equal it
     :param exploration_bonus: weight ``beta >= 0`` of an optimism bonus for exploring (needs an ensemble model): while
         training (``deterministic=False``) each step's value gains ``beta`` times the members' disagreement on the
         predicted state (:meth:`step_disagreement`), so plans head where the model is unsure, which is where no data
@@ -114,19 +98,13 @@ class PIPPolicy(ValueCriticPolicy):
         optimizer_kwargs: dict[str, Any] | None = None,
         planner_class: type[BasePlanner] | str = "pso",
         planner_kwargs: dict[str, Any] | None = None,
-        dynamics_model: nn.Module | None = None,
-        dynamics_learning_rate: float = 1e-3,
+        world_model: WorldModel | None = None,
         planner_seed: int = 0,
         ensemble_aggregation: str = "mean",
         disagreement_penalty: float = 1.0,
-        reward_model: bool = False,
-        reward_model_kwargs: dict[str, Any] | None = None,
-        gamma: float = 0.95,
         exploration_bonus: float = 0.0,
     ) -> None:
         self.check_spaces(observation_space, action_space)  # first: the other checks assume Box spaces
-        if dynamics_model is None:
-            raise ValueError("PIPPolicy needs a `dynamics_model` module: build the policy through sb3_pip.PIP.")
         if ensemble_aggregation not in ENSEMBLE_AGGREGATIONS:
             raise ValueError(
                 f"ensemble_aggregation={ensemble_aggregation!r} is not one of {ENSEMBLE_AGGREGATIONS}: pass "
@@ -148,21 +126,7 @@ class PIPPolicy(ValueCriticPolicy):
                 f"exploration_bonus must be a finite number >= 0, got {exploration_bonus!r}: e.g. "
                 "policy_kwargs=dict(exploration_bonus=1.0) with dynamics_model='ensemble'."
             )
-        if exploration_bonus > 0 and not is_ensemble(dynamics_model):
-            raise ValueError(
-                f"exploration_bonus={exploration_bonus} rewards the disagreement of an ensemble's members, and the dynamics "
-                f"model ({type(dynamics_model).__name__}) is not an ensemble: use dynamics_model='ensemble' or set "
-                "exploration_bonus=0."
-            )
-        check_policy_arguments(
-            net_arch, planner_kwargs, dynamics_learning_rate, planner_seed, reward_model, reward_model_kwargs, gamma
-        )
-        planner_discount = (planner_kwargs or {}).get("discount")
-        if reward_model and planner_discount is not None and not math.isclose(planner_discount, gamma):
-            raise ValueError(
-                f"With reward_model=True plans score sum_n gamma^n r_hat_n + gamma^N V(s_N), so the planner's discount "
-                f"must be gamma={gamma}, got discount={planner_discount}: drop `discount` from planner_kwargs."
-            )
+        check_policy_arguments(net_arch, planner_kwargs, planner_seed)
         super().__init__(
             observation_space,
             action_space,
@@ -177,83 +141,106 @@ class PIPPolicy(ValueCriticPolicy):
         )
         self.planner_class = get_planner_class(planner_class)
         self.planner_kwargs = dict(planner_kwargs or {})
-        self.dynamics_learning_rate = dynamics_learning_rate
         self.planner_seed = planner_seed
         self.ensemble_aggregation = ensemble_aggregation
         self.disagreement_penalty = float(disagreement_penalty)
-        self.reward_model = bool(reward_model)
-        self.reward_model_kwargs = dict(reward_model_kwargs or {})
-        self.gamma = float(gamma)
         self.exploration_bonus = float(exploration_bonus)
-        self.dynamics = dynamics_model
+        self.world_model: WorldModel | None = None
         self.last_plan: PlanResult | None = None
         #: ``(B,)`` disagreement of the ensemble's members along the last best plans (``None`` without an ensemble)
         self.last_disagreement: th.Tensor | None = None
         #: whether deterministic plans use the warm-start memory: in a predict() given episode_start
         self._eval_memory = False
         self._build(lr_schedule)
+        if world_model is not None:
+            self.set_world_model(world_model)
 
     def _build(self, lr_schedule: Schedule) -> None:
         self._build_critic()
         self.optimizer = self.optimizer_class(self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
-        self.dynamics_optimizer: th.optim.Optimizer | None = None
-        if self.dynamics_is_trainable:
-            self.dynamics_optimizer = th.optim.Adam(self.dynamics.parameters(), lr=self.dynamics_learning_rate)
-        self.reward_net: RewardModel | None = None
-        self.reward_optimizer: th.optim.Optimizer | None = None
-        planner_kwargs = dict(self.planner_kwargs)
-        if self.reward_model:
-            self.reward_net = build_with(
-                RewardModel, "reward_model_kwargs", self.observation_space, self.action_space, **self.reward_model_kwargs
-            )
-            self.reward_optimizer = self.optimizer_class(
-                self.reward_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
-            )
-            planner_kwargs.setdefault("discount", self.gamma)
+        self._build_planners(self.planner_kwargs)
+
+    def _build_planners(self, planner_kwargs: dict[str, Any]) -> None:
+        """The exploring planner and the evaluation planner, with fresh warm-start memories."""
         bounds = {"action_low": self.action_space.low, "action_high": self.action_space.high}
         self.planner = build_with(self.planner_class, "planner_kwargs", **bounds, **planner_kwargs)
         self.eval_planner = self.planner_class(**bounds, **copy.deepcopy(planner_kwargs))
+
+    def set_world_model(self, world_model: WorldModel) -> None:
+        """
+        Plan through ``world_model`` (a submodule from now on: its weights travel in the state dict), and build the
+        planners for it (with a reward model, their ``discount`` is the reward part's: they are built again).
+
+        :raises ValueError: for an ``exploration_bonus`` without an ensemble dynamics model, or a planner ``discount``
+            that is not the reward model's
+        """
+        if not isinstance(world_model, WorldModel):
+            raise ValueError(f"world_model must be a sb3_pip.common.world_model.WorldModel, got {type(world_model).__name__}.")
+        dynamics = world_model.dynamics
+        if self.exploration_bonus > 0 and not dynamics.is_ensemble:
+            raise ValueError(
+                f"exploration_bonus={self.exploration_bonus} rewards the disagreement of an ensemble's members, and the "
+                f"dynamics model ({type(dynamics.model).__name__}) is not an ensemble: use dynamics_model='ensemble' or "
+                "set exploration_bonus=0."
+            )
+        reward = world_model.reward
+        if reward is not None:
+            discount = self.planner_kwargs.get("discount")
+            if discount is not None and not math.isclose(discount, reward.discount):
+                raise ValueError(
+                    f"With reward_model=True plans score sum_n gamma^n r_hat_n + gamma^N V(s_N), so the planner's "
+                    f"discount must be gamma={reward.discount}, got discount={discount}: drop `discount` from "
+                    "planner_kwargs."
+                )
+            self._build_planners({"discount": reward.discount, **self.planner_kwargs})
+        self.world_model = world_model
 
     def make_critic(self) -> ValueCritic:
         """A new state-value critic with its own features extractor."""
         return make_value_critic(self, self.net_arch, self.activation_fn)
 
     @property
+    def planning_model(self) -> WorldModel:
+        """The world model plans go through (a ``ValueError`` before :meth:`set_world_model`)."""
+        if self.world_model is None:
+            raise ValueError(
+                "This PIPPolicy has no world model to plan through: build it through sb3_pip.PIP, or pass "
+                "world_model= (or call set_world_model)."
+            )
+        return self.world_model
+
+    @property
+    def dynamics(self) -> nn.Module:
+        """The dynamics model ``(obs, action) -> next_obs`` of the world model."""
+        return self.planning_model.dynamics.model
+
+    @property
     def dynamics_is_trainable(self) -> bool:
         """Whether the dynamics model is trained (it defines ``loss``: the contract of
         :mod:`sb3_pip.common.dynamics.base`)."""
-        return is_trainable(self.dynamics)
+        return self.planning_model.dynamics.is_trainable
 
     @property
     def dynamics_is_ensemble(self) -> bool:
         """Whether the dynamics model returns one prediction per member, ``(n_members, batch, obs_dim)``."""
-        return is_ensemble(self.dynamics)
-
-    argument_attributes: ClassVar[dict[str, str]] = {"dynamics_model": "dynamics"}
+        return self.planning_model.dynamics.is_ensemble
 
     # --- planning -------------------------------------------------------------------------------------------------
 
-    def imagine(self, obs: th.Tensor, plans: th.Tensor) -> th.Tensor:
-        """Unroll ``plans`` ``(B, P, N, A)`` from ``obs`` ``(B, obs_dim)`` through the dynamics model: the predicted
-        states, ``(B, P, N, obs_dim)``; with an ensemble each member unrolls its own states, ``(K, B, P, N, obs_dim)``."""
-        batch, n_particles, plan_length, _ = plans.shape
-        state = obs.unsqueeze(1).expand(batch, n_particles, obs.shape[-1]).reshape(batch * n_particles, -1)
-        actions = plans.reshape(batch * n_particles, plan_length, -1)
-        states = unroll(self.dynamics, state, actions)  # (*K, B * P, N, obs_dim)
-        lead = states.shape[:-3]  # () or (K,)
-        return states.reshape(*lead, batch, n_particles, plan_length, -1)
+    def imagine(self, obs: th.Tensor, plans: th.Tensor) -> Imagination:
+        """What the world model predicts along ``plans`` ``(B, P, N, A)`` from ``obs`` ``(B, obs_dim)``
+        (:meth:`~sb3_pip.common.world_model.WorldModel.imagine`)."""
+        return self.planning_model.imagine(obs, plans)
 
-    def step_values(self, obs: th.Tensor, plans: th.Tensor, states: th.Tensor) -> th.Tensor:
-        """Per-step values of ``plans`` ``(B, P, N, A)`` given their predicted ``states`` ``(*K, B, P, N, obs_dim)``:
-        ``V(s_{n+1})`` (the paper's), or with the reward model ``r_hat(s_n, a_n, s_{n+1})`` plus ``gamma V(s_N)`` on
-        the last step. Shape ``(*K, B, P, N)``."""
-        if self.reward_net is None:
+    def step_values(self, imagination: Imagination) -> th.Tensor:
+        """Per-step values of plans given what the world model predicts along them: ``V(s_{n+1})`` (the paper's), or
+        with a reward model ``r_hat(s_n, a_n, s_{n+1})`` plus ``gamma V(s_N)`` on the last step. Shape
+        ``(*K, B, P, N)``."""
+        states, rewards = imagination
+        if rewards is None:
             return self.critic.values(states)
-        start = obs[:, None, None, :].expand(*states.shape[:-2], 1, obs.shape[-1])  # s_0 of every plan
-        previous = th.cat((start, states[..., :-1, :]), dim=-2)
-        values = self.reward_net(previous, plans, states)
-        last_value = self.gamma * self.critic.values(states[..., -1, :])
-        return th.cat((values[..., :-1], values[..., -1:] + last_value.unsqueeze(-1)), dim=-1)
+        last_value = self.planning_model.reward.discount * self.critic.values(states[..., -1, :])  # type: ignore[union-attr]
+        return th.cat((rewards[..., :-1], rewards[..., -1:] + last_value.unsqueeze(-1)), dim=-1)
 
     def aggregate_members(self, values: th.Tensor) -> th.Tensor:
         """Combine per-step values of an ensemble's members ``(K, ...)`` into ``(...)`` (``ensemble_aggregation``)."""
@@ -277,13 +264,13 @@ class PIPPolicy(ValueCriticPolicy):
     def plan_values(self, obs: th.Tensor, plans: th.Tensor, explore: bool = False) -> th.Tensor:
         """Per-step values of ``plans`` ``(B, P, N, A)`` from ``obs``: ``(B, P, N)``, the planner's objective (see
         the class docstring); with ``explore`` and an ``exploration_bonus``, plus the bonus."""
-        states = self.imagine(obs, plans)
-        values = self.step_values(obs, plans, states)
+        imagination = self.imagine(obs, plans)
+        values = self.step_values(imagination)
         if not self.dynamics_is_ensemble:
             return values
         values = self.aggregate_members(values)
         if explore and self.exploration_bonus > 0:
-            values = values + self.exploration_bonus * self.step_disagreement(states)
+            values = values + self.exploration_bonus * self.step_disagreement(imagination.states)
         return values
 
     def plan_disagreement(self, obs: th.Tensor, plans: th.Tensor) -> th.Tensor:
@@ -291,7 +278,7 @@ class PIPPolicy(ValueCriticPolicy):
         members of the predicted states, averaged over steps and observation dimensions, ``(B, P)``."""
         if not self.dynamics_is_ensemble:
             raise ValueError(f"The dynamics model ({type(self.dynamics).__name__}) is not an ensemble: it cannot disagree.")
-        return self.imagine(obs, plans).std(dim=0, correction=0).mean(dim=(-2, -1))
+        return self.imagine(obs, plans).states.std(dim=0, correction=0).mean(dim=(-2, -1))
 
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
@@ -342,7 +329,7 @@ class PIPPolicy(ValueCriticPolicy):
         """A ``ValueError`` for rows whose best plan the dynamics model unrolls into NaN or inf, or that have no plan of
         finite score, naming the model that gives the non-finite values (the best plans are unrolled once more: a
         small fraction of the search's cost)."""
-        states = self.imagine(obs, result.best_plan.unsqueeze(1))  # (*K, B, 1, N, obs_dim)
+        states = self.imagine(obs, result.best_plan.unsqueeze(1)).states  # (*K, B, 1, N, obs_dim)
         rows_first = states.movedim(-4, 0) if self.dynamics_is_ensemble else states
         bad_states = ~th.isfinite(rows_first).flatten(1).all(dim=1)
         bad_scores = ~(th.isfinite(result.best_value) & th.isfinite(result.best_plan).flatten(1).all(dim=1))
@@ -356,7 +343,7 @@ class PIPPolicy(ValueCriticPolicy):
             bad = bad_scores
             if not bool(th.isfinite(self.critic.values(states)).all()):
                 cause = "no plan has a finite score: the critic V(s) returns NaN or inf for the predicted states"
-            elif self.reward_net is not None:
+            elif self.planning_model.reward is not None:
                 cause = "no plan has a finite score: the reward model or the critic returns NaN or inf along the plans"
             else:
                 cause = f"no plan has a finite score: the critic or the dynamics model ({dynamics}) returns NaN or inf"

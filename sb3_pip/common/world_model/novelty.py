@@ -1,19 +1,23 @@
-"""Random network distillation (Burda et al., ICLR 2019): how unlike the data seen so far an observation is, as an
-intrinsic reward that the critic learns, so that the value of unexplored states (and the plans heading there) rises."""
+"""The world model's novelty part. Random network distillation (Burda et al., ICLR 2019): how unlike the data seen so
+far an observation is, as an intrinsic reward that the critic learns, so that the value of unexplored states (and the
+plans heading there) rises."""
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 
-from sb3_pip.common.checks import check_int_arg, check_layers, check_real
+from sb3_pip.common.checks import build_with, check_int_arg, check_layers, check_real
 from sb3_pip.common.value_critic import optimizer_step
+from sb3_pip.common.world_model.base import WorldModelPart
 
-__all__ = ["RNDNovelty", "add_intrinsic_reward"]
+__all__ = ["NoveltyPart", "RNDNovelty", "add_intrinsic_reward"]
 
 #: standardised observations are clipped to this many standard deviations, as in the RND paper
 OBS_CLIP = 5.0
@@ -129,3 +133,36 @@ def add_intrinsic_reward(replay_data: ReplayBufferSamples, novelty: RNDNovelty, 
     the predictor before this batch trains it, :meth:`RNDNovelty.update`)."""
     bonus = novelty.update(replay_data.next_observations)
     return replay_data._replace(rewards=replay_data.rewards + weight * bonus.reshape(replay_data.rewards.shape))
+
+
+class NoveltyPart(WorldModelPart):
+    """
+    The novelty estimate as a part of the world model: :meth:`shape_batch` adds ``weight`` times the novelty of each
+    next observation to the critic's rewards, and the predictor takes its step on that same minibatch (the novelty of
+    a batch is the predictor's before it learns from the batch, as in random network distillation).
+
+    :param observation_space: the observation space the policy sees
+    :param action_space: the action space
+    :param weight: the intrinsic reward's weight, > 0 (PIP's ``intrinsic_reward``)
+    :param rnd_kwargs: keyword arguments of :class:`RNDNovelty` (PIP's ``intrinsic_reward_kwargs``)
+    """
+
+    name = "novelty"
+
+    def __init__(
+        self, observation_space: spaces.Box, action_space: spaces.Box, weight: float = 1.0, **rnd_kwargs: Any
+    ) -> None:
+        super().__init__(observation_space, action_space)
+        obs_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
+        self.rnd = build_with(RNDNovelty, "intrinsic_reward_kwargs", obs_dim, **rnd_kwargs)
+        self.weight = float(weight)
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        """The novelty of each observation (:meth:`RNDNovelty.forward`)."""
+        return self.rnd(obs)
+
+    def shape_batch(self, replay_data: ReplayBufferSamples) -> ReplayBufferSamples:
+        return add_intrinsic_reward(replay_data, self.rnd, self.weight)
+
+    def optimizers(self) -> dict[str, th.optim.Optimizer]:
+        return {"optimizer": self.rnd.optimizer}

@@ -1,4 +1,5 @@
-"""A learned reward model ``r_hat(s, a, s')`` for planning objectives that add predicted rewards (TD-MPC, LOOP)."""
+"""The world model's reward part: a learned reward model ``r_hat(s, a, s')`` for planning objectives that add predicted
+rewards (TD-MPC, LOOP), fitted on the critic's minibatches."""
 
 from __future__ import annotations
 
@@ -11,10 +12,14 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_pip.common.checks import build_with
 from sb3_pip.common.dynamics.base import BoxModule
 from sb3_pip.common.dynamics.trainer import unscale_actions
 from sb3_pip.common.features.rbf import HUGE_BOUND
 from sb3_pip.common.value_critic import optimizer_step
+from sb3_pip.common.world_model.base import FitContext, WorldModelPart
+
+__all__ = ["RewardModel", "RewardPart"]
 
 
 def _box_scaling(space: spaces.Box) -> tuple[th.Tensor, th.Tensor]:
@@ -78,3 +83,48 @@ class RewardModel(BoxModule):
 
     def constructor_kwargs(self) -> dict[str, Any]:
         return {**super().constructor_kwargs(), "net_arch": self.net_arch, "activation_fn": self.activation_fn}
+
+
+class RewardPart(WorldModelPart):
+    """
+    The reward model as a part of the world model: :meth:`fit_batches` takes one regression step per critic minibatch
+    (``train/reward_loss``), with an optimizer of the critic's class that follows the critic's learning-rate schedule.
+
+    :param observation_space: the observation space the policy sees
+    :param action_space: the action space
+    :param discount: the discount of the imagined rewards in a plan's score (PIP's ``gamma``), in ``(0, 1]``
+    :param optimizer_class: the optimizer's class (the critic's)
+    :param learning_rate: its initial learning rate (the critic's)
+    :param optimizer_kwargs: its keyword arguments (the critic's)
+    :param model_kwargs: keyword arguments of :class:`RewardModel` (PIP's ``reward_model_kwargs``)
+    """
+
+    name = "reward_model"
+    follows_learning_rate = True
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        discount: float = 0.95,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        learning_rate: float = 1e-3,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        **model_kwargs: Any,
+    ) -> None:
+        super().__init__(observation_space, action_space)
+        self.discount = float(discount)
+        self.model = build_with(RewardModel, "reward_model_kwargs", observation_space, action_space, **model_kwargs)
+        self.optimizer = optimizer_class(self.model.parameters(), lr=learning_rate, **(optimizer_kwargs or {}))
+
+    def forward(self, obs: th.Tensor, action: th.Tensor, next_obs: th.Tensor) -> th.Tensor:
+        """Predicted rewards (:meth:`RewardModel.forward`)."""
+        return self.model(obs, action, next_obs)
+
+    def fit_batches(self, batches: list[ReplayBufferSamples], context: FitContext) -> None:
+        if batches:
+            losses = [self.model.fit_step(self.optimizer, replay_data) for replay_data in batches]
+            context.record("train/reward_loss", float(np.mean(losses)))
+
+    def optimizers(self) -> dict[str, th.optim.Optimizer]:
+        return {"optimizer": self.optimizer}
