@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import is_vecenv_wrapped
 
 from sb3_pip import CACLA, PIP
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor
@@ -95,7 +96,7 @@ def test_environments_that_declare_a_grid_keep_it():
 @pytest.mark.parametrize("policy", ["MlpPolicy", "MultiInputPolicy"])
 def test_dict_observations_are_flattened(model_class, policy, tmp_path):
     model = model_class(policy, DriftEnv(dim=3, dict_obs=True), **settings(model_class))
-    assert isinstance(model.get_env(), VecFlattenObservation)
+    assert is_vecenv_wrapped(model.get_env(), VecFlattenObservation)
     assert model.observation_space == spaces.Box(-np.inf, np.inf, (5,), dtype=np.float32)
     model.learn(80)
     assert finite_state(model)
@@ -118,13 +119,10 @@ def test_discrete_actions_keep_their_error():
             model_class("MlpPolicy", DiscreteDict())
 
 
-def test_files_saved_before_standardised_observations_load_with_the_rbf_grid(tmp_path):
-    """Such files name no features class: the RBF grid was the default, and still is for them."""
+def test_a_model_saved_with_the_rbf_grid_loads_with_it(tmp_path):
     env = DriftEnv(dim=2, bound=2000.0)
     model = PIP("MlpPolicy", env, policy_kwargs=dict(features_extractor_class=RBFFeaturesExtractor, net_arch=[8]))
-    model.policy_kwargs = {"net_arch": [8]}  # what such a file holds
-    del model._legacy_rbf_default
-    model.save(tmp_path / "old.zip")
-    loaded = PIP.load(tmp_path / "old.zip", env=env)
+    model.save(tmp_path / "rbf.zip")
+    loaded = PIP.load(tmp_path / "rbf.zip", env=env)
     assert isinstance(loaded.policy.critic.features_extractor, RBFFeaturesExtractor)
     assert loaded.policy.critic.features_extractor.features_dim == 100

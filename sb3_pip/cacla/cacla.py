@@ -132,8 +132,33 @@ class CACLA(ValueCriticAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        # action noise set below: a number is converted to the scaled action space
-        super().__init__(**self._base_arguments(locals(), action_noise=None))
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            target_update_interval=target_update_interval,
+            action_noise=None,  # set below: a number is converted to the scaled action space
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+            skip_non_finite=skip_non_finite,
+            torch_threads=torch_threads,
+        )
         self.action_noise = action_noise  # type: ignore[assignment]
         self.actor_learning_rate = actor_learning_rate
         self.use_variance = use_variance
