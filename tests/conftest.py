@@ -6,7 +6,27 @@ import torch as th
 th.set_num_threads(1)
 
 
+def module_fixture_group(item: pytest.Item) -> str | None:
+    """``<module>::<fixture>`` for the first module-scoped fixture of its own module that ``item`` uses, else ``None``.
+
+    Under pytest-xdist (``make test``: ``-n 2 --dist loadgroup``) the tests of one group run in one worker, so that a
+    module fixture (a set of trainings that several tests read) is built once, not once in each worker."""
+    info = getattr(item, "_fixtureinfo", None)
+    module = item.nodeid.split("::", 1)[0]
+    if info is None:
+        return None
+    for name in info.names_closure:
+        definitions = info.name2fixturedefs.get(name) or ()
+        if any(d.scope == "module" and d.baseid == module for d in definitions):
+            return f"{module}::{name}"
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
+    for item in items:
+        group = module_fixture_group(item)
+        if group is not None and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(group))
     if th.cuda.is_available():
         return
     skip_gpu = pytest.mark.skip(reason="needs a CUDA device")

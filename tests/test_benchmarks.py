@@ -19,6 +19,7 @@ def sample_efficiency():
     return module
 
 
+@pytest.mark.slow
 def test_sample_efficiency_runs_and_resumes(sample_efficiency, tmp_path, capsys):
     argv = [
         "--algos",

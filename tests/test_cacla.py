@@ -207,6 +207,7 @@ class Bandit(gym.Env):
         return self.x, -float((action[0] - self.x[0]) ** 2), True, False, {}
 
 
+@pytest.mark.slow
 def test_learns_a_contextual_bandit():
     model = CACLA(
         "MlpPolicy",

@@ -64,6 +64,7 @@ def _stopped(spec, stop_after_checkpoints, monkeypatch, n=1):
 
 
 @pytest.mark.parametrize("algo", ["sac", "pip"])
+@pytest.mark.slow
 def test_a_stopped_run_goes_on_from_its_last_checkpoint(tmp_path, algo, stop_after_checkpoints, monkeypatch):
     spec = _stopped(_spec(tmp_path, algo), stop_after_checkpoints, monkeypatch)
     (checkpoint,) = spec.checkpoint_folder.iterdir()
@@ -81,6 +82,7 @@ def test_a_stopped_run_goes_on_from_its_last_checkpoint(tmp_path, algo, stop_aft
     assert not spec.checkpoint_folder.exists()  # removed once the record is written
 
 
+@pytest.mark.slow
 def test_an_episode_budget_resumes_too(tmp_path, stop_after_checkpoints, monkeypatch):
     spec = _stopped(_spec(tmp_path, episodes=3, eval_every=1), stop_after_checkpoints, monkeypatch, n=2)
     record = execute(spec)
@@ -89,6 +91,7 @@ def test_an_episode_budget_resumes_too(tmp_path, stop_after_checkpoints, monkeyp
     assert record["episodes_done"] == len(record["train_returns"]) == 3
 
 
+@pytest.mark.slow
 def test_a_run_without_a_stop_saves_checkpoints_and_leaves_none(tmp_path, capsys):
     spec = _spec(tmp_path)
     record = execute(spec)
@@ -98,6 +101,7 @@ def test_a_run_without_a_stop_saves_checkpoints_and_leaves_none(tmp_path, capsys
     assert progress.count("checkpoint saved") == 2
 
 
+@pytest.mark.slow
 def test_checkpoints_of_other_settings_or_half_written_are_not_resumed(tmp_path, stop_after_checkpoints, monkeypatch):
     spec = _stopped(_spec(tmp_path), stop_after_checkpoints, monkeypatch)
     (checkpoint,) = spec.checkpoint_folder.iterdir()
@@ -112,6 +116,7 @@ def test_checkpoints_of_other_settings_or_half_written_are_not_resumed(tmp_path,
     assert "resumed_at" not in record and record["timesteps"] == 400
 
 
+@pytest.mark.slow
 def test_force_starts_from_the_first_step(tmp_path, stop_after_checkpoints, monkeypatch):
     spec = _stopped(_spec(tmp_path), stop_after_checkpoints, monkeypatch)
     records, *_ = reuse_or_run([spec], LocalLauncher(jobs=1), force=True, log=lambda line: None)

@@ -132,6 +132,7 @@ BARRIER = textwrap.dedent(
 
 
 @needs_proc
+@pytest.mark.slow
 def test_two_trainings_into_one_folder_get_a_run_folder_each(tmp_path):
     (tmp_path / "barrier").mkdir()
     args = ["train", *RANDOM_PIP, "-n", "45", "-f", "shared", "-tb", "tb", "--log-interval", "1"]
@@ -177,6 +178,7 @@ def _ended_pid() -> int:
     return process.pid
 
 
+@pytest.mark.slow
 def test_stale_temp_files_are_removed_when_a_run_starts_in_their_folder(tmp_path):
     killed = tmp_path / "logs" / "pip" / f"{GRID}_1"
     killed.mkdir(parents=True)
@@ -240,6 +242,7 @@ def kill_after_a_checkpoint(tmp_path: Path, args: list[str], run: Path) -> tuple
     return checkpoint, steps
 
 
+@pytest.mark.slow
 def test_resuming_a_checkpoint_twice_goes_to_a_new_tensorboard_run(tmp_path):
     args = [
         "train", *RANDOM_PIP, "buffer_size:1000", "-tb", "tb", "--log-interval", "1", "--save-freq", "30",
@@ -283,6 +286,7 @@ KILLS = [(signal.SIGTERM, 1), (signal.SIGKILL, 1), (signal.SIGTERM, 2), (signal.
 
 @needs_proc
 @pytest.mark.parametrize(("signum", "jobs"), KILLS, ids=[f"{signal.Signals(s).name}-{j}-jobs" for s, j in KILLS])
+@pytest.mark.slow
 def test_killing_reproduce_ends_its_trainings(tmp_path, signum, jobs):
     with open(tmp_path / "reproduce.log", "w") as log:
         process = subprocess.Popen(
@@ -346,6 +350,7 @@ ORPHAN = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_a_rerun_refuses_a_run_folder_that_a_live_process_writes(tmp_path, monkeypatch):
     folder = tmp_path / "runs" / "cacla" / GRID / "seed0"
     folder.mkdir(parents=True)
@@ -448,6 +453,7 @@ def database(url: str) -> str:
     return with_installed_driver(url)
 
 
+@pytest.mark.slow
 def test_two_workers_tune_one_postgresql_study(tmp_path, postgresql):
     url, study_name = database(postgresql), "two-workers"
     args = tuning_args(postgresql, study_name, "-n", "30", "--n-trials", "3")
@@ -472,6 +478,7 @@ def test_two_workers_tune_one_postgresql_study(tmp_path, postgresql):
     assert len(finished[0]) == len(finished[1]) == 3
 
 
+@pytest.mark.slow
 def test_a_killed_workers_trial_is_failed_and_run_again(tmp_path, postgresql):
     url, study_name = database(postgresql), "killed-worker"
     heartbeat = ["--storage-heartbeat", "1"]

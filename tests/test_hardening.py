@@ -89,6 +89,7 @@ SAVES = {
 
 
 @pytest.mark.parametrize("what", sorted(SAVES))
+@pytest.mark.slow
 def test_a_kill_during_a_save_keeps_the_previous_file(tmp_path, what):
     name, load = SAVES[what]
     path, marker = tmp_path / name, tmp_path / "halfway"

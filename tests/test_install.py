@@ -5,9 +5,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.xdist_group("in_tree_build")  # pip builds the repository in its own folder: one build at a time
 def test_non_editable_install(tmp_path):
     target = tmp_path / "site"
     subprocess.run(

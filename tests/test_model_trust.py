@@ -678,6 +678,7 @@ def test_env_attributes_asked_without_killing_subprocess_workers():
 
 
 @pytest.mark.parametrize("module", ["sb3_pip.common.dynamics.ensemble", "sb3_pip.common.dynamics.trainer", "sb3_pip.pip.pip"])
+@pytest.mark.slow
 def test_a_dynamics_module_imports_first_in_a_fresh_interpreter(module):
     # an import cycle shows as an ImportError of a partly initialised module
     result = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, check=False)

@@ -19,6 +19,7 @@ def trained_novelty(steps: int = 300, **kwargs) -> tuple[RNDNovelty, th.Tensor]:
     return novelty, data
 
 
+@pytest.mark.slow
 def test_novelty_is_about_one_on_familiar_data_and_larger_away_from_it():
     novelty, data = trained_novelty(steps=2000)  # long enough for the error to settle
     familiar = novelty(data[:256])

@@ -141,6 +141,7 @@ def test_online_dynamics_learning_changes_weights():
     assert not all(th.equal(a, b) for a, b in zip(weights, model.policy.dynamics.parameters(), strict=False))
 
 
+@pytest.mark.slow
 def test_critic_bootstraps_through_truncation_but_not_termination():
     # grid world with terminate_on_goal: termination cuts the bootstrap, the 15-step time limit does not
     model = small_pip(gym.make(GRID, terminate_on_goal=True), learning_starts=20)
@@ -155,6 +156,7 @@ def test_critic_bootstraps_through_truncation_but_not_termination():
     np.testing.assert_array_equal(data.dones.numpy()[:, 0], dones * (1 - timeouts))
 
 
+@pytest.mark.slow
 def test_save_load_round_trip(tmp_path):
     model = small_pip(dynamics_kwargs=dict(train_freq=25))
     model.learn(150)

@@ -148,6 +148,7 @@ def test_a_run_goes_to_the_cluster_with_absolute_paths_and_its_own_settings(tmp_
         RayLauncher(max_retries=-1)
 
 
+@pytest.mark.slow
 def test_ray_is_imported_only_when_a_launch_starts():
     code = (
         "import sys, sb3_pip.reproduce.command, sb3_pip.experiments.ray_launcher, sb3_pip.experiments.arguments; "

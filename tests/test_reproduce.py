@@ -208,6 +208,7 @@ def reproduction(tmp_path_factory):
     return cwd, first, second
 
 
+@pytest.mark.slow
 def test_runs_train_through_the_zoo_bridge(reproduction):
     cwd, first, second = reproduction
     assert "trained 6 runs; failed 0" in first and "trained 2 runs; failed 0" in second
@@ -241,6 +242,7 @@ def test_runs_train_through_the_zoo_bridge(reproduction):
                 assert "dynamics model fitted" not in log
 
 
+@pytest.mark.slow
 def test_figures_and_tables(reproduction):
     cwd, _, _ = reproduction
     results = cwd / "results"
@@ -273,6 +275,7 @@ def test_figures_and_tables(reproduction):
         assert label in table
 
 
+@pytest.mark.slow
 def test_a_second_invocation_reuses_the_finished_runs(reproduction):
     cwd, _, _ = reproduction
     markers = sorted((cwd / "logs").glob("*/*/seed*/done.json"))

@@ -66,6 +66,7 @@ def test_device(model_class, device):
 
 
 @pytest.mark.parametrize("model_class", ALGOS)
+@pytest.mark.slow
 def test_deterministic(model_class):
     # PIP with its learned model: fitting the world model is part of what must repeat
     extra = dict(dynamics_model="learned", learning_starts=50, dynamics_epochs=2) if model_class is PIP else {}

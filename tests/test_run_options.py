@@ -12,6 +12,7 @@ from sb3_pip.experiments.launcher import LocalLauncher
 from tests.test_checkpoints import _spec
 
 
+@pytest.mark.slow
 def test_a_run_trains_with_its_thread_count_which_is_recorded_but_not_part_of_its_settings(tmp_path, monkeypatch):
     import torch as th
 
@@ -38,6 +39,7 @@ def test_a_thread_count_below_one_is_refused(tmp_path):
         replace(spec, threads=0)
 
 
+@pytest.mark.slow
 def test_keep_model_saves_the_trained_model_beside_the_record(tmp_path):
     spec = _spec(tmp_path, steps=200, eval_every_steps=200)
     assert not spec.model_file.exists()

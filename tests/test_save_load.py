@@ -23,7 +23,7 @@ def assert_same_tensors(policy, loaded) -> None:
 
 
 @pytest.mark.parametrize("model_class", ALGOS)
-@pytest.mark.parametrize("env_id", [GRID, PENDULUM])
+@pytest.mark.parametrize("env_id", [GRID, pytest.param(PENDULUM, marks=pytest.mark.slow)])
 def test_save_load(tmp_path, model_class, env_id):
     model = quick_model(model_class, env_id)
     model.learn(300)
@@ -77,7 +77,7 @@ def test_save_load_device(tmp_path, model_class, device):
 
 
 @pytest.mark.parametrize("model_class", ALGOS)
-@pytest.mark.parametrize("env_id", [GRID, PENDULUM])
+@pytest.mark.parametrize("env_id", [GRID, pytest.param(PENDULUM, marks=pytest.mark.slow)])
 def test_save_load_policy(tmp_path, model_class, env_id):
     model = quick_model(model_class, env_id)
     model.learn(300)

@@ -36,6 +36,7 @@ def _step_spec(tmp_path, steps=60, every=25, algo="sac", config=None) -> RunSpec
     )
 
 
+@pytest.mark.slow
 def test_a_run_budgeted_in_steps_evaluates_every_k_steps_and_at_the_end(tmp_path):
     spec = _step_spec(tmp_path)
     assert spec.budget == "60 steps" and spec.counts_steps
@@ -76,6 +77,7 @@ def test_a_run_has_one_budget(tmp_path):
 # --- the benchmark end to end ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_the_suite_runs_summarizes_and_resumes(suite, tmp_path, capsys):
     argv = ["--tasks", "Pendulum-v1", "DMCPendulumSwingup-v0", "--algos", "pip", "sac", "--steps-scale", "0.002",
             "--evals", "2", "--eval-episodes", "1", "--seeds", "1", "--jobs", "1", "--out", str(tmp_path)]  # fmt: skip

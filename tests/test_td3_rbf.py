@@ -10,6 +10,7 @@ from sb3_pip import RBFFeaturesExtractor
 
 
 @pytest.mark.parametrize("env_id, n_centers", [("ContinuousGridWorld-v0", (10, 10)), ("SparsePendulum-v0", (5, 5, 17))])
+@pytest.mark.slow
 def test_td3_through_rbf_features(env_id, n_centers):
     env = gym.make(env_id)
     model = TD3(

@@ -58,6 +58,7 @@ def test_learn_and_predict_use_torch_threads_and_restore_the_users_setting(two_t
     assert th.get_num_threads() == 2
 
 
+@pytest.mark.slow
 def test_torch_threads_none_leaves_torchs_setting_alone(two_threads: Any) -> None:
     model = quick_model(PIP, torch_threads=None)
     seen = ThreadsSeen()
@@ -83,6 +84,7 @@ def test_the_phase_clock_adds_up_each_phase() -> None:
     assert clock.seconds == {}
 
 
+@pytest.mark.slow
 def test_pip_times_planning_critic_and_dynamics() -> None:
     model = quick_model(PIP, PENDULUM, reward_model=True, dynamics_kwargs=dict(train_freq=50, gradient_steps=2))
     model.learn(300)
@@ -101,6 +103,7 @@ class KeysWritten(KVWriter):
         self.keys.update(key_values)
 
 
+@pytest.mark.slow
 def test_the_phases_reach_the_logs_as_time_keys() -> None:
     model = quick_model(PIP, PENDULUM, dynamics_kwargs=dict(train_freq=50, gradient_steps=2))
     written = KeysWritten()

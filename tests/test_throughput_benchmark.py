@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def run(tmp_path: Path, *arguments: str) -> dict:
     out = tmp_path / "throughput.json"
     command = [sys.executable, str(ROOT / "benchmarks" / "throughput.py"), *arguments, "--out", str(out)]
-    subprocess.run(command, check=True, cwd=ROOT, capture_output=True, timeout=600)
+    # no wall-clock limit of its own: a tiny budget, and pytest-timeout for a hang (a busy machine only makes it slower)
+    subprocess.run(command, check=True, cwd=ROOT, capture_output=True)
     return json.loads(out.read_text())
 
 
@@ -44,6 +45,7 @@ def test_throughput_and_thread_trap_records(tmp_path: Path) -> None:
     assert all(r["train_ratio_to_one_thread"] > 0 for r in trap)
 
 
+@pytest.mark.slow
 def test_the_paper_scale_grid_run_reports_its_wall_clock(tmp_path: Path) -> None:
     grid = run(tmp_path, "--parts", "paper_grid", "--grid-envs", "2", "--grid-episodes", "6")["paper_grid"]
     assert grid["n_envs"] == 2 and grid["episodes"] >= 6 and grid["steps"] > 0 and grid["minutes"] >= 0

@@ -145,6 +145,7 @@ def test_wrap_and_env_ids() -> None:
         plot_gridworld_plans(object())
 
 
+@pytest.mark.slow
 def test_cli_writes_png(tmp_path, grid_model: PIP, pendulum_model: PIP, capsys) -> None:
     grid_path, pendulum_path = str(tmp_path / "grid.zip"), str(tmp_path / "pendulum.zip")
     grid_model.save(grid_path)

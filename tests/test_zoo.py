@@ -363,6 +363,7 @@ def test_checkpoint_files():
 # --- subprocesses on the shared log folder ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_training_runs_write_models_and_evaluations(zoo_logs):
     for name, args in TRAINING_RUNS.items():
         algo, env_id = name.split("-", 1)
@@ -378,6 +379,7 @@ def test_training_runs_write_models_and_evaluations(zoo_logs):
     assert pip_pendulum.n_envs == 2 and pip_pendulum.num_timesteps == 400
 
 
+@pytest.mark.slow
 def test_tensorboard_scalars(zoo_logs):
     for name in TRAINING_RUNS:
         algo, env_id = name.split("-", 1)
@@ -390,12 +392,14 @@ def test_tensorboard_scalars(zoo_logs):
             assert values and all(math.isfinite(v) for v in values), (name, tag, values)
 
 
+@pytest.mark.slow
 def test_enjoy(zoo_logs, zoo_outputs):
     out = output_of(zoo_outputs, "enjoy")
     assert f"Loading logs/pip/{GRID}_1/{GRID}.zip" in out  # -f logs is the bridge's default
     assert "3 Episodes" in out and "Mean reward" in out
 
 
+@pytest.mark.slow
 def test_benchmark(zoo_logs, zoo_outputs):
     out = output_of(zoo_outputs, "benchmark")
     assert "Error during evaluation" not in out
@@ -410,6 +414,7 @@ def test_benchmark(zoo_logs, zoo_outputs):
             assert int(row["eval_episodes"]) >= 1 and math.isfinite(float(row["mean_reward"])), table
 
 
+@pytest.mark.slow
 def test_all_plots(zoo_logs, zoo_outputs):
     out = output_of(zoo_outputs, "all-plots")
     table = out[out.index("# results_table") :]
@@ -423,12 +428,14 @@ def test_all_plots(zoo_logs, zoo_outputs):
     assert len(results[GRID]["PIP-logs"]["last_evals"]) == 2  # both PIP runs on the grid world
 
 
+@pytest.mark.slow
 def test_plot_from_file_and_plot_train(zoo_logs, zoo_outputs):
     output_of(zoo_outputs, "plot-from-file")
     assert (zoo_logs / "curves.png").stat().st_size > 0
     output_of(zoo_outputs, "plot-train")
 
 
+@pytest.mark.slow
 def test_record_video(zoo_logs, zoo_outputs):
     output_of(zoo_outputs, "record-video")
     videos = list((zoo_logs / "videos").glob("*.mp4"))
@@ -438,6 +445,7 @@ def test_record_video(zoo_logs, zoo_outputs):
 # --- tuning and faults ----------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_optimize_two_workers_share_a_journal(tmp_path):
     storage, study_name = "study.log", "pip-grid"
     args = [
@@ -473,6 +481,7 @@ def test_optimize_two_workers_share_a_journal(tmp_path):
     assert config["policy_kwargs"]["features_extractor_kwargs"] == {"n_centers": (10, 10)}
 
 
+@pytest.mark.slow
 def test_sigkill_and_resume_from_checkpoint(tmp_path):
     args = [
         "train", "--algo", "pip", "--env", GRID, "-tb", "tb", "--eval-freq", "-1", "--seed", "0", "--log-interval", "1",
@@ -519,6 +528,8 @@ def test_sigkill_and_resume_from_checkpoint(tmp_path):
     assert "rollout/ep_rew_mean" in scalars(event_files[-1])
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("in_tree_build")  # pip builds the repository in its own folder: one build at a time
 def test_non_editable_install_ships_the_configs(tmp_path):
     target = tmp_path / "site"
     subprocess.run(
