@@ -60,10 +60,14 @@ figures, at the same simulator steps as PIP's evaluations. The targets of PIP (:
 :data:`EPISODE_TARGETS` in episodes on the paper's two tasks) are checked in ``summary.md``. A task or algorithm
 asked for without a record reads "not run" in the tables.
 
-Resumable: each run writes ``<algo>__<task>__seed<k>.json`` into ``--out`` when it finishes (while it trains it keeps
-a checkpoint after each evaluation in ``<file>.checkpoint/`` beside it, and a run that was stopped goes on from there
-when the command runs again); a run whose file exists with the same settings is not rerun (``--force`` reruns it),
-one with other settings is rerun. ``--plot-only`` trains nothing. ``summary.json`` (also printed on stdout),
+Resumable: each run writes ``<algo>__<task>__seed<k>.json`` into ``--out`` when it finishes. While it trains it keeps
+a checkpoint (model, replay buffer, normalisers, random states: sb3_pip.experiments.checkpoints) in
+``<file>.checkpoint/`` beside it, at the first end of an episode after each evaluation and after each
+:data:`CHECKPOINT_EVERY` of the task's steps, and a run that was stopped, even by ``kill -9``, goes on from there when
+the command runs again, to the record it would have written unstopped (but for the wall clock and ``resumed_at``).
+A run whose file exists with the same settings is not rerun (``--force`` reruns it), one with other settings is
+rerun. In the background: ``nohup python benchmarks/task_suite.py --jobs 2 > task_suite.log 2>&1 &``, and the same
+command again after a kill or a reboot. ``--plot-only`` trains nothing. ``summary.json`` (also printed on stdout),
 ``summary.md`` (one table per task, the reference rows and the targets) and one figure per task run (``<task>.png``:
 evaluation return vs. steps, mean over seeds with a min-max band) are written from the per-run files.
 ``--steps-scale`` multiplies every step count (budgets, evaluation periods, the steps of targets and anchors in the
@@ -375,7 +379,7 @@ def build_specs(args: argparse.Namespace) -> tuple[list[RunSpec], list[str]]:
                 spec = RunSpec(
                     algo, env_id, seed, None, None, episodes, config, run_file(args.out, algo, env_id, seed),
                     device=args.device, settings=settings, steps=steps, eval_every_steps=every, threads=args.threads,
-                    keep_model=args.keep_models,
+                    keep_model=args.keep_models, checkpoint_every_steps=task.agent_steps(CHECKPOINT_EVERY, args.steps_scale),
                 )  # fmt: skip
                 specs.append(spec)
     return specs, skipped

@@ -162,6 +162,10 @@ def test_the_default_runs(suite, tmp_path):
                  for spec in specs if spec.env_id in dmc}  # fmt: skip
     assert simulator["DMCPendulumSwingup-v0"] == (200_000, 20_000) and simulator["DMCWalkerWalk-v0"] == (100_000, 10_000)
     assert {spec.settings["action_repeat"] for spec in specs if spec.env_id in dmc} == {2}
+    # a checkpoint at least every 10,000 of the task's steps (5,000 agent steps on DeepMind Control), not a setting
+    every = {spec.env_id: spec.checkpoint_every_steps for spec in specs}
+    assert every["DMCPendulumSwingup-v0"] == every["DMCWalkerWalk-v0"] == 5_000 and every["Hopper-v5"] == 10_000
+    assert all("checkpoint_every_steps" not in spec.identity() for spec in specs)
     confs = {(spec.algo, spec.env_id): spec.settings["conf_file"] for spec in specs}
     assert confs["pip", "SparsePendulum-v0"] == confs["pip", "ContinuousGridWorld-v0"] == "zoo_configs/pip.yml"
     # their intrinsic rewards, and the cartpole's 3-step returns

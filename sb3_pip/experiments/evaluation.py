@@ -121,9 +121,13 @@ class _EvalCallback(BaseCallback):
         self.evals: list[dict[str, Any]] = []
         #: ``info["is_success"]`` at the end of each training episode (``None`` where it is missing)
         self.successes: list[bool | None] = []
-        #: called (without arguments) at the first start of a rollout after an evaluation where the last step ended the
-        #: episode of every environment, i.e. after the updates that followed it: the trainer saves a checkpoint there
+        #: called (without arguments) at the first start of a rollout after an evaluation (or after
+        #: :attr:`checkpoint_every` steps since the last call) where the last step ended the episode of every
+        #: environment, i.e. after the updates that followed it: the trainer saves a checkpoint there
         self.on_checkpoint: Callable[[], None] | None = None
+        #: steps (``num_timesteps``) after which a checkpoint is due even without an evaluation (``None``: never)
+        self.checkpoint_every: int | None = None
+        self._last_checkpoint = 0
         self._evaluated_since_checkpoint = False
         self._episodes_ended = False
         #: the steps (``num_timesteps``) at which the run was taken up from a checkpoint
@@ -142,19 +146,33 @@ class _EvalCallback(BaseCallback):
         """After an evaluation: the next checkpoint is due."""
         self._evaluated_since_checkpoint = True
 
+    def _checkpoint_due(self) -> bool:
+        """Whether a checkpoint is due: after an evaluation, or :attr:`checkpoint_every` steps after the last one."""
+        if self._evaluated_since_checkpoint:
+            return True
+        return self.checkpoint_every is not None and self.num_timesteps >= self._last_checkpoint + self.checkpoint_every
+
     def _on_rollout_start(self) -> None:
-        if self.on_checkpoint is not None and self._evaluated_since_checkpoint and self._episodes_ended:
+        if self.on_checkpoint is not None and self._episodes_ended and self._checkpoint_due():
             self._evaluated_since_checkpoint = False
+            self._last_checkpoint = int(self.num_timesteps)
             self.on_checkpoint()
 
     def state_dict(self) -> dict[str, Any]:
         """What a resumed run needs of the callback (JSON-serializable): its counts and evaluations so far."""
-        return {"episodes": self.episodes, "evals": self.evals, "successes": self.successes, "resumed_at": self.resumed_at}
+        return {
+            "episodes": self.episodes,
+            "evals": self.evals,
+            "successes": self.successes,
+            "resumed_at": self.resumed_at,
+            "last_checkpoint": self._last_checkpoint,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Go on from a :meth:`state_dict`."""
         self.episodes, self.evals, self.successes = int(state["episodes"]), list(state["evals"]), list(state["successes"])
         self.resumed_at = list(state["resumed_at"])
+        self._last_checkpoint = int(state.get("last_checkpoint", 0))
 
 
 class EpisodeEvalCallback(_EvalCallback):

@@ -63,6 +63,9 @@ class RunSpec:
     :param threads: torch threads an ``"sb3"`` run trains with. Not one of its settings: a finished run is reused
         whatever its thread count, though matrix products split over other thread counts may round differently
     :param keep_model: an ``"sb3"`` run saves its trained model to :attr:`model_file` when it ends (also not a setting)
+    :param checkpoint_every_steps: an ``"sb3"`` run keeps a checkpoint (:mod:`~sb3_pip.experiments.checkpoints`) after
+        each evaluation and, with this, also at the first end of an episode after each such number of training steps
+        (``num_timesteps``) since its last checkpoint (``None``: after the evaluations only). Not a setting either
     """
 
     algo: str
@@ -80,6 +83,7 @@ class RunSpec:
     eval_every_steps: int | None = None
     threads: int = 1
     keep_model: bool = False
+    checkpoint_every_steps: int | None = None
 
     def __post_init__(self) -> None:
         if self.trainer not in TRAINERS:

@@ -47,19 +47,22 @@ def build_model(config: AlgoConfig, env_id: str, env: Any, seed: int, device: st
 def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tuple[Any, Any, Any, float]:
     """Build the run's monitored environment, evaluation environment and model (``spec.threads`` torch threads), or take
     them up from the run's last checkpoint (:func:`resume`), then learn up to ``total_timesteps`` with
-    ``make_callback(eval_env)``, saving a checkpoint after each evaluation (and at the end the trained model, where
-    ``spec.keep_model`` asks for it): ``(env, model, callback, training seconds)``."""
+    ``make_callback(eval_env)``, saving a checkpoint after each evaluation and every ``spec.checkpoint_every_steps``
+    (and at the end the trained model, where ``spec.keep_model`` asks for it): ``(env, model, callback, training
+    seconds)``. The training environment records its resets (:class:`~sb3_pip.experiments.checkpoints.RecordedResets`),
+    so that a resumed run starts its next episode where the run that was stopped started it."""
     import gymnasium as gym
     import sparse_envs  # noqa: F401  (registers the environments)
     import torch as th
     from stable_baselines3.common.monitor import Monitor
 
-    from sb3_pip.experiments.checkpoints import RunCheckpoints
+    from sb3_pip.experiments.checkpoints import RecordedResets, RunCheckpoints, random_states
     from sb3_pip.experiments.evaluation import make_eval_env
 
     th.set_num_threads(spec.threads)
-    env = Monitor(gym.make(spec.env_id))
+    env = Monitor(RecordedResets(gym.make(spec.env_id)))
     callback = make_callback(make_eval_env(spec.env_id, spec.seed))
+    callback.checkpoint_every = spec.checkpoint_every_steps
     checkpoints = RunCheckpoints(spec.checkpoint_folder, spec.identity())
     model, seconds_before = resume(spec, checkpoints, env, callback)
     if model is None:
@@ -68,11 +71,11 @@ def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tupl
 
     def save_checkpoint() -> None:
         train_s = seconds_before + time.perf_counter() - start
-        checkpoints.save(model, {"callback": callback.state_dict(), "monitor": _monitor_state(env), "train_s": train_s})
-        last = callback.evals[-1]
+        state = {"callback": callback.state_dict(), "monitor": _monitor_state(env), "train_s": train_s}
+        checkpoints.save(model, state, random_states(model, env))
+        last = f", evaluation return {callback.evals[-1]['mean_return']:.1f}" if callback.evals else ""
         print(
-            f"{spec.name}: {model.num_timesteps:,} steps in {train_s:.0f} s, evaluation return {last['mean_return']:.1f}; "
-            f"checkpoint saved",
+            f"{spec.name}: {model.num_timesteps:,} steps in {train_s:.0f} s{last}; checkpoint saved",
             file=sys.stderr,
             flush=True,
         )
@@ -95,8 +98,9 @@ def _monitor_state(env: Any) -> dict[str, Any]:
 def resume(spec: RunSpec, checkpoints: Any, env: Any, callback: Any) -> tuple[Any, float]:
     """
     Take a run up from its last checkpoint, if it has one with its settings: the model loaded on ``env`` with its
-    replay buffer, seeded again from the run's seed and the checkpoint's step; the callback's evaluations and counts and
-    the ``Monitor``'s finished episodes as they were.
+    replay buffer and the random states (:func:`~sb3_pip.experiments.checkpoints.restore_random_states`; a checkpoint
+    without them: seeded again from the run's seed and the checkpoint's step); the callback's evaluations and counts
+    and the ``Monitor``'s finished episodes as they were.
 
     :param spec: the run
     :param checkpoints: its :class:`~sb3_pip.experiments.checkpoints.RunCheckpoints`
@@ -104,13 +108,22 @@ def resume(spec: RunSpec, checkpoints: Any, env: Any, callback: Any) -> tuple[An
     :param callback: the run's new evaluation callback
     :return: the model and the training seconds before the checkpoint, or ``(None, 0.0)`` without a checkpoint
     """
+    import pickle
+
+    from sb3_pip.experiments.checkpoints import RANDOM_STATES_FILE, restore_random_states
+
     found = checkpoints.latest()
     if found is None:
         return None, 0.0
     folder, state = found
     model = algorithm_class(spec.config.algo).load(folder / "model.zip", env=env, device=spec.device)
     model.load_replay_buffer(folder / "replay_buffer.pkl")
-    model.set_random_seed(spec.seed + int(state["num_timesteps"]))
+    states = folder / RANDOM_STATES_FILE
+    if states.is_file():
+        with open(states, "rb") as file:
+            restore_random_states(model, env, pickle.load(file))
+    else:  # a checkpoint of an earlier version
+        model.set_random_seed(spec.seed + int(state["num_timesteps"]))
     callback.load_state_dict(state["callback"])
     callback.resumed_at.append(int(state["num_timesteps"]))
     monitor = state["monitor"]
