@@ -20,23 +20,9 @@ from sb3_pip.common.checks import check_bool, check_kwargs, check_real
 from sb3_pip.common.dynamics import DYNAMICS_CHOICES, LEARNED_DYNAMICS, DeltaDynamics, FitSchedule, make_dynamics
 from sb3_pip.common.off_policy import ValueCriticAlgorithm, env_attr
 from sb3_pip.common.value_critic import td0_critic_step
-from sb3_pip.common.world_model import FitContext, WorldModel, get_part_class, split_dynamics_kwargs
-from sb3_pip.common.world_model.dynamics import FIT_SETTINGS
+from sb3_pip.common.world_model import FitContext, WorldModel, split_dynamics_kwargs
+from sb3_pip.common.world_model.dynamics import FIT_SETTINGS, reject_renamed_arguments
 from sb3_pip.pip.policies import MlpPolicy, PIPPolicy
-
-#: the model-fit arguments of earlier versions and their place in ``dynamics_kwargs`` now
-RENAMED_ARGUMENTS = {f"dynamics_{name}": name for name in FIT_SETTINGS}
-
-
-def reject_renamed_arguments(algorithm: str, arguments: dict[str, Any]) -> None:
-    """A ``TypeError`` for arguments of earlier versions (naming the new spelling) or unknown ones (as Python's)."""
-    for name, value in arguments.items():
-        if name in RENAMED_ARGUMENTS:
-            raise TypeError(
-                f"{algorithm}() takes the dynamics model's fit settings in one argument now: write "
-                f"dynamics_kwargs=dict({RENAMED_ARGUMENTS[name]}={value!r}) instead of {name}={value!r}."
-            )
-        raise TypeError(f"{algorithm}.__init__() got an unexpected keyword argument {name!r}")
 
 
 class PIP(ValueCriticAlgorithm):
@@ -258,18 +244,15 @@ class PIP(ValueCriticAlgorithm):
 
     def _make_world_model(self, dynamics: nn.Module, learning_rate: float, schedule: FitSchedule) -> WorldModel:
         """The world model: the dynamics part, then a reward model and a novelty part where PIP's arguments ask for
-        them (each built from :data:`~sb3_pip.common.world_model.registry.PARTS`)."""
-        spaces_ = (self.observation_space, self.action_space)
-        parts = {}
+        them (the reward model's optimizer is the critic's kind, on the critic's learning-rate schedule)."""
+        parts: dict[str, dict[str, Any]] = {"dynamics": dict(model=dynamics, learning_rate=learning_rate, schedule=schedule)}
         if self.reward_model:
             optimizer = {"optimizer_class": self.policy.optimizer_class, "optimizer_kwargs": self.policy.optimizer_kwargs}
             parts["reward_model"] = dict(discount=self.gamma, learning_rate=self.lr_schedule(1), **optimizer)
             parts["reward_model"].update(self.reward_model_kwargs)
         if self.intrinsic_reward > 0:
             parts["novelty"] = dict(weight=self.intrinsic_reward, **self.intrinsic_reward_kwargs)
-        dynamics_part = get_part_class("dynamics")(*spaces_, model=dynamics, learning_rate=learning_rate, schedule=schedule)
-        others = [get_part_class(name)(*spaces_, **kwargs) for name, kwargs in parts.items()]
-        return WorldModel(dynamics_part, others).to(self.device)  # type: ignore[arg-type]
+        return WorldModel.build(self.observation_space, self.action_space, parts).to(self.device)  # type: ignore[arg-type]
 
     def _setup_model(self) -> None:
         self._check_arguments()

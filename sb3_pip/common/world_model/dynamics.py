@@ -14,7 +14,15 @@ from sb3_pip.common.checks import check_kwargs, check_real
 from sb3_pip.common.dynamics import DynamicsTrainer, FitSchedule, is_ensemble, is_trainable, unroll
 from sb3_pip.common.world_model.base import FitContext, WorldModelPart
 
-__all__ = ["DEFAULT_FIT", "DEFAULT_LEARNING_RATE", "FIT_SETTINGS", "DynamicsPart", "split_dynamics_kwargs"]
+__all__ = [
+    "DEFAULT_FIT",
+    "DEFAULT_LEARNING_RATE",
+    "FIT_SETTINGS",
+    "RENAMED_ARGUMENTS",
+    "DynamicsPart",
+    "reject_renamed_arguments",
+    "split_dynamics_kwargs",
+]
 
 #: PIP's fit of a learned model: 50 epochs on the random-exploration data, then up to 100 gradient steps every 100
 #: environment steps, with early stopping on a held-out tenth
@@ -23,6 +31,19 @@ DEFAULT_FIT = FitSchedule(train_freq=100, gradient_steps=100)
 DEFAULT_LEARNING_RATE = 1e-3
 #: the keys of ``dynamics_kwargs`` that set the fit, not the model
 FIT_SETTINGS = ("learning_rate", *FitSchedule.names())
+#: PIP's model-fit arguments of earlier versions and their key in ``dynamics_kwargs`` now
+RENAMED_ARGUMENTS = {f"dynamics_{name}": name for name in FIT_SETTINGS}
+
+
+def reject_renamed_arguments(algorithm: str, arguments: dict[str, Any]) -> None:
+    """A ``TypeError`` for an argument of earlier versions (naming its new spelling) or an unknown one (as Python's)."""
+    for name, value in arguments.items():
+        if name in RENAMED_ARGUMENTS:
+            raise TypeError(
+                f"{algorithm}() takes the dynamics model's fit settings in one argument now: write "
+                f"dynamics_kwargs=dict({RENAMED_ARGUMENTS[name]}={value!r}) instead of {name}={value!r}."
+            )
+        raise TypeError(f"{algorithm}.__init__() got an unexpected keyword argument {name!r}")
 
 
 def split_dynamics_kwargs(dynamics_kwargs: Any) -> tuple[float, FitSchedule, dict[str, Any]]:

@@ -6,6 +6,7 @@ from contextlib import nullcontext
 from typing import Any, NamedTuple
 
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
@@ -14,6 +15,7 @@ from sb3_pip.common.timing import PhaseClock
 from sb3_pip.common.world_model.base import FitContext, WorldModelPart
 from sb3_pip.common.world_model.dynamics import DynamicsPart
 from sb3_pip.common.world_model.novelty import NoveltyPart
+from sb3_pip.common.world_model.registry import get_part_class
 from sb3_pip.common.world_model.reward import RewardPart
 
 __all__ = ["Imagination", "OptimizerGroup", "WorldModel"]
@@ -80,6 +82,22 @@ class WorldModel(nn.Module):
             raise ValueError(f"A world model holds one part of each name, got {names}.")
         self.parts = nn.ModuleDict({part.name: part for part in (dynamics, *parts)})
         self.optimizer_group = OptimizerGroup(self)
+
+    @classmethod
+    def build(cls, observation_space: spaces.Box, action_space: spaces.Box, parts: dict[str, dict[str, Any]]) -> WorldModel:
+        """
+        A world model from its parts by name (:data:`~sb3_pip.common.world_model.registry.PARTS`), each built with
+        the spaces and its keyword arguments, in the order given; ``"dynamics"`` is required.
+
+        :param observation_space: the observation space the policy sees
+        :param action_space: the action space
+        :param parts: ``{part name: keyword arguments}``
+        """
+        if "dynamics" not in parts:
+            raise ValueError(f"A world model needs a 'dynamics' part, got {', '.join(parts) or 'none'}.")
+        built = {name: get_part_class(name)(observation_space, action_space, **kwargs) for name, kwargs in parts.items()}
+        dynamics = built.pop("dynamics")
+        return cls(dynamics, list(built.values()))  # type: ignore[arg-type]
 
     # --- the parts ------------------------------------------------------------------------------------------------
 
