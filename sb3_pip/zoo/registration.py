@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import sb3_pip.common.planners as planners
+from sb3_pip.cacla import CACLA, CACLAPolicy
 from sb3_pip.common.features import RBFFeaturesExtractor
 from sb3_pip.pip import PIP, PIPPolicy
 from sb3_pip.zoo import samplers
@@ -25,6 +26,8 @@ ZOO_NAMES: dict[str, Any] = {
     "RBFFeaturesExtractor": RBFFeaturesExtractor,
     "PIP": PIP,
     "PIPPolicy": PIPPolicy,
+    "CACLA": CACLA,
+    "CACLAPolicy": CACLAPolicy,
     "PSOPlanner": planners.PSOPlanner,
     "CEMPlanner": planners.CEMPlanner,
     "MPPIPlanner": planners.MPPIPlanner,
@@ -35,20 +38,9 @@ ZOO_NAMES: dict[str, Any] = {
 EVALUATED_KEYS = ("policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs")
 
 
-def _import_cacla() -> type | None:
-    """CACLA when it is importable (it is developed beside PIP), else ``None``."""
-    try:
-        from sb3_pip.cacla import CACLA, CACLAPolicy
-    except ImportError:
-        return None
-    ZOO_NAMES.setdefault("CACLA", CACLA)
-    ZOO_NAMES.setdefault("CACLAPolicy", CACLAPolicy)
-    return CACLA
-
-
 def register() -> list[str]:
     """
-    Register sb3-pip with rl-zoo: ``pip`` (and ``cacla`` when importable) in ``rl_zoo3.ALGOS``, their Optuna samplers in
+    Register sb3-pip with rl-zoo: ``pip`` and ``cacla`` in ``rl_zoo3.ALGOS``, their Optuna samplers in
     ``rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER`` and ``HYPERPARAMS_CONVERTER`` (rl-zoo's way of adding algorithms).
     Importing ``sb3_pip`` has registered the environments. Calling it again is harmless. rl-zoo's own namespaces are
     left alone: :func:`evaluate_hyperparams` evaluates configurations with sb3-pip's names.
@@ -58,17 +50,10 @@ def register() -> list[str]:
     import rl_zoo3
     from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 
-    algos: dict[str, type] = {"pip": PIP}
-    cacla = _import_cacla()
-    if cacla is not None:
-        algos["cacla"] = cacla
-    for name, algo in algos.items():
-        rl_zoo3.ALGOS[name] = algo
-    HYPERPARAMS_SAMPLER["pip"] = samplers.sample_pip_params
-    HYPERPARAMS_CONVERTER["pip"] = samplers.convert_pip_params
-    if cacla is not None:
-        HYPERPARAMS_SAMPLER["cacla"] = samplers.sample_cacla_params
-        HYPERPARAMS_CONVERTER["cacla"] = samplers.convert_cacla_params
+    algos: dict[str, type] = {"pip": PIP, "cacla": CACLA}
+    rl_zoo3.ALGOS.update(algos)
+    HYPERPARAMS_SAMPLER.update(pip=samplers.sample_pip_params, cacla=samplers.sample_cacla_params)
+    HYPERPARAMS_CONVERTER.update(pip=samplers.convert_pip_params, cacla=samplers.convert_cacla_params)
     return list(algos)
 
 
@@ -79,7 +64,6 @@ def zoo_namespace() -> dict[str, Any]:
     """
     import rl_zoo3.exp_manager
 
-    _import_cacla()
     return {**vars(rl_zoo3.exp_manager), **ZOO_NAMES}
 
 
@@ -109,7 +93,6 @@ def command_line_names() -> Iterator[None]:
     """
     import rl_zoo3.utils
 
-    _import_cacla()
     namespace = vars(rl_zoo3.utils)
     names = {}
     for name, value in ZOO_NAMES.items():
