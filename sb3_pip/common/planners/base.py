@@ -340,8 +340,6 @@ class BasePlanner(ABC):
         scores = (values * weights).sum(dim=-1)
         return th.where(th.isnan(scores), th.full_like(scores, -math.inf), scores)
 
-    _score = score  # the name tests and older code use
-
     @staticmethod
     def top_k(plans: th.Tensor, values: th.Tensor, k: int) -> tuple[th.Tensor, th.Tensor]:
         """
