@@ -137,16 +137,17 @@ def _enjoy(args: list[str]) -> None:
 
 
 def _record_video(args: list[str]) -> None:
-    import torch as th
-
+    from sb3_pip.common.threads import torch_threads
     from sb3_pip.zoo import command_line_names
 
     args = list(args)
     n_threads = int(_pop_option(args, "--num-threads") or 1)
-    if n_threads > 0:
-        th.set_num_threads(n_threads)
-    # rl-zoo's record_video does its work only when run as __main__
-    with command_line_names(), _argv("sb3-pip record-video", ["-f", DEFAULT_LOG_FOLDER, *args]):
+    # rl-zoo's record_video does its work only when run as __main__; torch's threads come back after it
+    with (
+        torch_threads(n_threads if n_threads > 0 else None),
+        command_line_names(),
+        _argv("sb3-pip record-video", ["-f", DEFAULT_LOG_FOLDER, *args]),
+    ):
         runpy.run_module("rl_zoo3.record_video", run_name="__main__")
 
 

@@ -53,13 +53,11 @@ def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tupl
     so that a resumed run starts its next episode where the run that was stopped started it."""
     import gymnasium as gym
     import sparse_envs  # noqa: F401  (registers the environments)
-    import torch as th
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_pip.experiments.checkpoints import RecordedResets, RunCheckpoints, random_states
     from sb3_pip.experiments.evaluation import make_eval_env
 
-    th.set_num_threads(spec.threads)
     env = Monitor(RecordedResets(gym.make(spec.env_id)))
     callback = make_callback(make_eval_env(spec.env_id, spec.seed))
     callback.checkpoint_every = spec.checkpoint_every_steps
@@ -163,14 +161,16 @@ def train(spec: RunSpec) -> dict[str, Any]:
     """
     if spec.counts_steps:
         return train_steps(spec)
+    from sb3_pip.common.threads import torch_threads
     from sb3_pip.experiments.evaluation import EpisodeEvalCallback
 
     def make_callback(eval_env: Any) -> Any:
         return EpisodeEvalCallback(eval_env, spec.episodes, spec.eval_every, spec.eval_episodes)
 
-    # two spare episodes: the callback stops training once the episodes are done
-    env, model, callback, train_s = _train_with(spec, make_callback, (spec.episodes + 2) * max_episode_steps(spec.env_id))
-    return _record(spec, env, model, callback, spec.episodes, train_s)
+    with torch_threads(spec.threads):  # torch's threads come back after the run
+        # two spare episodes: the callback stops training once the episodes are done
+        env, model, callback, train_s = _train_with(spec, make_callback, (spec.episodes + 2) * max_episode_steps(spec.env_id))
+        return _record(spec, env, model, callback, spec.episodes, train_s)
 
 
 def train_steps(spec: RunSpec) -> dict[str, Any]:
@@ -184,6 +184,7 @@ def train_steps(spec: RunSpec) -> dict[str, Any]:
         ``std_return``, ``returns`` ...), ``train_returns``, ``train_lengths`` and ``train_successes`` of the finished
         training episodes, ``wall_clock_s`` (training, evaluations included) and ``eval_wall_clock_s``
     """
+    from sb3_pip.common.threads import torch_threads
     from sb3_pip.experiments.evaluation import StepEvalCallback
 
     assert spec.steps is not None and spec.eval_every_steps is not None
@@ -192,6 +193,7 @@ def train_steps(spec: RunSpec) -> dict[str, Any]:
     def make_callback(eval_env: Any) -> Any:
         return StepEvalCallback(eval_env, steps, every, spec.eval_episodes)
 
-    env, model, callback, train_s = _train_with(spec, make_callback, steps)
-    record = _record(spec, env, model, callback, callback.episodes, train_s)
+    with torch_threads(spec.threads):  # torch's threads come back after the run
+        env, model, callback, train_s = _train_with(spec, make_callback, steps)
+        record = _record(spec, env, model, callback, callback.episodes, train_s)
     return {"steps_done": int(min(model.num_timesteps, steps)), **record}
