@@ -31,12 +31,14 @@ The JSON is printed and written to ``--out``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -230,6 +232,26 @@ def paper_grid(n_envs: int, episodes: int, eval_episodes: int) -> dict[str, Any]
     }
 
 
+@contextlib.contextmanager
+def step_by_step_rollouts(policy: Any) -> Iterator[None]:
+    """
+    Within the block, the planner of ``policy`` unrolls its dynamics model with one ``forward`` call per plan step:
+    each of the policy's modules with a fused ``rollout`` gets ``rollout = None`` as an attribute of its own, which
+    hides the method from ``sb3_pip.common.dynamics.unroll`` (it then calls ``step_by_step``). Only this policy's
+    modules change, and only within the block.
+    """
+    fused = [module for module in policy.modules() if callable(getattr(module, "rollout", None))]
+    if not fused:
+        raise ValueError(f"{type(policy).__name__} has no dynamics model with a fused rollout to compare")
+    for module in fused:
+        module.rollout = None
+    try:
+        yield
+    finally:
+        for module in fused:
+            del module.rollout
+
+
 def rollout_speed(repeats: int = 3, decisions: int = 20) -> list[dict[str, Any]]:
     """Decisions per second of PIP's planner with the learned models' fused rollout against the step-by-step loop
     (one ``forward`` per step), alternated in one process: SparsePendulum-v0 with one env (pip.yml) and the grid world
@@ -237,29 +259,26 @@ def rollout_speed(repeats: int = 3, decisions: int = 20) -> list[dict[str, Any]]
     import numpy as np
     from stable_baselines3.common.env_util import make_vec_env
 
-    import sb3_pip.pip.policies as policies
-    from sb3_pip.common.dynamics import step_by_step, unroll
     from sb3_pip.experiments.specs import AlgoConfig
     from sb3_pip.experiments.training import build_model
 
     records = []
     for task, n_envs, conf in (("SparsePendulum-v0", 1, "pip"), ("ContinuousGridWorld-v0", 64, "pip_paper")):
         env = make_vec_env(task, n_envs=n_envs, seed=0)
-        model = build_model(AlgoConfig("pip", str(CONFIGS / f"{conf}.yml"), {"dynamics_epochs": 2}), task, env, seed=0)
+        model = build_model(
+            AlgoConfig("pip", str(CONFIGS / f"{conf}.yml"), {"dynamics_kwargs": {"epochs": 2}}), task, env, seed=0
+        )
         model.learn(model.learning_starts + 20 * n_envs)
         obs = model.env.reset()
         seconds: dict[str, list[float]] = {"fused": [], "step_by_step": []}
-        try:
-            for _ in range(repeats):
-                for name, function in (("fused", unroll), ("step_by_step", step_by_step)):
-                    policies.unroll = function  # the name PIPPolicy.imagine calls
+        for _ in range(repeats):
+            for name in seconds:
+                with step_by_step_rollouts(model.policy) if name == "step_by_step" else contextlib.nullcontext():
                     start = time.perf_counter()
                     for _ in range(decisions):
                         actions, _ = model.predict(obs)
                         obs, *_ = model.env.step(actions)
                     seconds[name].append(time.perf_counter() - start)
-        finally:
-            policies.unroll = unroll
         rate = {name: n_envs * decisions * repeats / sum(values) for name, values in seconds.items()}
         records.append(
             {
@@ -291,6 +310,8 @@ def main() -> None:
 
     import torch as th
 
+    from sb3_pip.common.threads import torch_threads
+
     out = Path(args.out)
     # the parts run before (another command) are kept: each part can be rerun alone
     result: dict[str, Any] = json.loads(out.read_text(encoding="utf-8")) if out.exists() else {}
@@ -319,14 +340,12 @@ def main() -> None:
         result["thread_trap"] = thread_trap(args.trap_task, args.trap_steps)
         write()
     if "throughput" in args.parts:
-        default_threads = th.get_num_threads()
-        th.set_num_threads(1)  # the baselines too: their small networks are fastest on one thread here as well
         records = result["throughput"] = []
-        for task in args.tasks:
-            for algo in args.algos:
-                records.append(throughput(algo, task, args.steps))
-                write()
-        th.set_num_threads(default_threads)
+        with torch_threads(1):  # the baselines too: their small networks are fastest on one thread here as well
+            for task in args.tasks:
+                for algo in args.algos:
+                    records.append(throughput(algo, task, args.steps))
+                    write()
         for key in ("steps_per_s", "trained_steps_per_s"):
             speed = {(r["task"], r["algo"]): r[key] for r in records}
             result[f"ratios_{key}"] = {

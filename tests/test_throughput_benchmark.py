@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -81,3 +82,31 @@ def test_the_busy_process_ends_when_the_benchmark_is_killed(tmp_path: Path) -> N
         time.sleep(0.1)
     os.kill(busy_pid, signal.SIGKILL)
     pytest.fail("the busy process outlived the benchmark that started it")
+
+
+def test_the_rollout_part_times_the_step_by_step_loop_on_its_own_model_only() -> None:
+    spec = importlib.util.spec_from_file_location("throughput", ROOT / "benchmarks" / "throughput.py")
+    throughput = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(throughput)
+    from sb3_pip import PIP
+
+    model, other = (PIP("SparsePendulum-v0", dynamics_model="learned", learning_starts=50, seed=0) for _ in range(2))
+    model.learn(60)
+    fused = [module for module in model.policy.modules() if callable(getattr(module, "rollout", None))]
+    assert fused  # the learned dynamics model
+    calls = []
+    for module in fused:
+        module.register_forward_hook(lambda *_: calls.append(1))
+    obs = model.env.reset()
+
+    def forward_calls_of_one_decision() -> int:
+        calls.clear()
+        model.predict(obs)
+        return len(calls)
+
+    assert forward_calls_of_one_decision() == 0  # the fused rollout calls no forward
+    with throughput.step_by_step_rollouts(model.policy):
+        assert forward_calls_of_one_decision() > 0  # one forward per plan step
+        # another model keeps its fused rollout
+        assert len([module for module in other.policy.modules() if callable(getattr(module, "rollout", None))]) == len(fused)
+    assert forward_calls_of_one_decision() == 0 and all("rollout" not in vars(module) for module in fused)
