@@ -166,5 +166,18 @@ def test_tensorboard_logging(tmp_path, model_class):
 
 
 @pytest.mark.parametrize("model_class", ALGOS)
-def test_progress_bar(model_class):
-    quick_model(model_class).learn(60, progress_bar=True)
+def test_progress_bar(model_class, monkeypatch):
+    from stable_baselines3.common.callbacks import ProgressBarCallback
+
+    bars = []
+    close = ProgressBarCallback._on_training_end
+
+    def record_and_close(callback: ProgressBarCallback) -> None:
+        bars.append((callback.pbar.n, callback.pbar.total))
+        close(callback)
+
+    monkeypatch.setattr(ProgressBarCallback, "_on_training_end", record_and_close)
+    model = quick_model(model_class)
+    model.learn(60, progress_bar=True)
+    # one bar, over the steps asked for, that counted every step taken
+    assert bars == [(model.num_timesteps, 60)] and model.num_timesteps >= 60

@@ -304,31 +304,50 @@ def test_bundled_configs_follow_table_i(env_id):
     assert sac == {"n_timesteps": table["n_timesteps"], "policy": "MlpPolicy", "gamma": 0.95}
 
 
-def test_measured_pip_configuration():
-    """pip.yml (what --algo pip trains) holds the settings of docs/results.md; Table I is in pip_paper.yml."""
-    from sb3_pip import RBFFeaturesExtractor
+#: the settings of a configuration that SB3's off-policy algorithms keep under their own name
+_SB3_ATTRIBUTES = (
+    "gamma",
+    "learning_starts",
+    "batch_size",
+    "buffer_size",
+    "tau",
+    "gradient_steps",
+    "n_steps",
+)
 
-    grid, pendulum = _config("pip", GRID), _config("pip", PENDULUM)
-    for hp in (grid, pendulum):
-        assert hp["gradient_steps"] == -1 and hp["train_freq"] == [1, "episode"] and hp["gamma"] == 0.95
-        assert hp["policy_kwargs"]["features_extractor_class"] is RBFFeaturesExtractor
-        assert hp["dynamics_model"] == "learned" and hp["tau"] == 1.0
-    assert grid["reward_model"] is True and grid["learning_starts"] == 300
-    assert grid["policy_kwargs"]["net_arch"] == [64, 64, 32]
-    assert grid["policy_kwargs"]["planner_kwargs"] == dict(
-        n_particles=50, n_iterations=5, c1=1.4, c2=1.4, w=0.7, n_neighbors=20, plan_length=5
+
+@pytest.mark.parametrize("env_id", sorted(yaml.safe_load(config_path("pip").read_text())))
+def test_each_pip_yml_section_builds_the_model_it_describes(env_id, tmp_path):
+    """``--algo pip --env ENV`` gets a model with its section's settings: the bridge's ExperimentManager builds it
+    from pip.yml as ``sb3-pip train`` does (a setting PIP does not take fails here), and each setting reaches it."""
+    import argparse
+
+    from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+
+    from sb3_pip.zoo.exp_manager import ZooExperimentManager
+
+    register()
+    section = _config("pip", env_id)
+    manager = ZooExperimentManager(
+        argparse.Namespace(), "pip", env_id, str(tmp_path), config=str(config_path("pip")), seed=0, verbose=0
     )
-    assert "reward_model" not in pendulum and pendulum["learning_starts"] == 1000
-    assert pendulum["dynamics_train_freq"] == 100 and pendulum["dynamics_gradient_steps"] == 100
-    assert grid["dynamics_train_freq"] == 0  # frozen after pretraining, as in the paper (the default learns online)
-    assert pendulum["policy_kwargs"]["net_arch"] == [256, 256]
-    assert pendulum["policy_kwargs"]["planner_kwargs"] == TABLE_I[PENDULUM]["pso"]
-    mountain_car = _config("pip", "MountainCarContinuous-v0")  # PIP's defaults and an intrinsic reward
-    assert mountain_car == {"n_timesteps": 20000, "policy": "MlpPolicy", "intrinsic_reward": 1.0}
-    swingup = _config("pip", "DMCPendulumSwingup-v0")  # a tenth of that, below the task's reward of up to 1 a step
-    assert swingup == {"n_timesteps": 100000, "policy": "MlpPolicy", "intrinsic_reward": 0.1}
-    cartpole = _config("pip", "DMCCartpoleSwingupSparse-v0")  # PIP's defaults and 3-step returns
-    assert cartpole == {"n_timesteps": 100000, "policy": "MlpPolicy", "n_steps": 3}
+    model, _ = manager.setup_experiment()
+    assert isinstance(model, PIP) and model.n_envs == section.get("n_envs", 1)
+    for key in set(_SB3_ATTRIBUTES) & set(section):
+        assert getattr(model, key) == section[key], key
+    if "learning_rate" in section:  # a constant schedule
+        assert model.lr_schedule(1.0) == model.lr_schedule(0.0) == section["learning_rate"]
+    if "train_freq" in section:
+        frequency, unit = section["train_freq"]
+        assert model.train_freq == TrainFreq(frequency, TrainFrequencyUnit(unit))
+    kwargs = section.get("policy_kwargs", {})
+    if "features_extractor_class" in kwargs:
+        extractor = model.policy.critic.features_extractor
+        assert isinstance(extractor, kwargs["features_extractor_class"])
+        assert extractor.n_centers == kwargs["features_extractor_kwargs"]["n_centers"]
+    for name, value in kwargs.get("planner_kwargs", {}).items():
+        assert getattr(model.policy.planner, name) == value, name
+    model.env.close()
 
 
 def test_pip_sampler_and_converter():
