@@ -27,6 +27,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pip import CACLA, PIP
 from tests.algorithms import ALGOS, GRID, observations, quick_model
+from tests.space_envs import Poisoned
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -300,26 +301,8 @@ def test_load_dynamics_on_a_file_of_other_weights_names_it(tmp_path):
 # --- non-finite values ------------------------------------------------------------------------------------------------
 
 
-class _Poisoned(gym.Wrapper):
-    """The grid world, with ``value`` as the reward or in the observation at step ``at`` of the env's life."""
-
-    def __init__(self, env: gym.Env, what: str, value: float = float("nan"), at: int = 20) -> None:
-        super().__init__(env)
-        self.what, self.value, self.at, self.steps = what, value, at, 0
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self.steps += 1
-        if self.steps == self.at:
-            if self.what == "reward":
-                reward = self.value
-            else:
-                obs = np.full_like(obs, self.value)
-        return obs, reward, terminated, truncated, info
-
-
 def _poisoned_model(model_class, what, value=float("nan"), **kwargs):
-    env = _Poisoned(gym.make(GRID), what, value)
+    env = Poisoned(gym.make(GRID), what, value)
     return quick_model(model_class, env, **kwargs)
 
 
@@ -357,7 +340,7 @@ def test_skip_non_finite_leaves_the_step_out_warns_and_counts(model_class):
 
 @pytest.mark.parametrize("model_class", ALGOS)
 def test_skip_non_finite_with_several_envs_leaves_out_the_step_of_each(model_class):
-    env = make_vec_env(lambda: _Poisoned(gym.make(GRID), "observation"), n_envs=2, vec_env_cls=DummyVecEnv)
+    env = make_vec_env(lambda: Poisoned(gym.make(GRID), "observation"), n_envs=2, vec_env_cls=DummyVecEnv)
     model = quick_model(model_class, env, skip_non_finite=True)  # from the NaN observation each env acts at random
     with pytest.warns(RuntimeWarning, match="next observation"):
         model.learn(60)

@@ -19,6 +19,7 @@ from sb3_pip.common.env_defaults import env_attr
 from sb3_pip.common.finite_guard import NON_FINITE_KEY, VecFiniteGuard, guard_finite, taken_back
 from sb3_pip.common.off_policy import DEFAULT_TOTAL_TIMESTEPS, ValueCriticAlgorithm
 from sb3_pip.common.value_critic import ValueCriticPolicy, optimizer_step
+from tests.space_envs import Poisoned
 
 GRID = "ContinuousGridWorld-v0"
 FAST_PLANNER = dict(n_particles=10, n_iterations=2, plan_length=3, n_neighbors=5)
@@ -85,22 +86,9 @@ def test_env_attr_and_optimizer_step():
 # --- the non-finite guard -------------------------------------------------------------------------------------------
 
 
-class _Poison(gym.Wrapper):
-    """The grid world with ``value`` as the reward (``what="reward"``) or observation at its ``at``-th step."""
-
-    def __init__(self, what: str, value: float = float("nan"), at: int = 2) -> None:
-        super().__init__(gym.make(GRID))
-        self.what, self.value, self.at, self.steps = what, value, at, 0
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self.steps += 1
-        if self.steps == self.at:
-            if self.what == "reward":
-                reward = self.value
-            else:
-                obs = np.full_like(obs, self.value)
-        return obs, reward, terminated, truncated, info
+def _poison(what: str, value: float = float("nan")) -> Poisoned:
+    """The grid world with ``value`` as the reward (``what="reward"``) or observation at its second step."""
+    return Poisoned(gym.make(GRID), what, value, at=2)
 
 
 def _guarded(*envs) -> VecFiniteGuard:
@@ -115,7 +103,7 @@ def _step(venv, actions=None):
 
 
 def test_the_guard_names_the_first_non_finite_value_of_a_step_in_its_infos():
-    venv = _guarded(lambda: gym.make(GRID), lambda: _Poison("reward", float("inf")))
+    venv = _guarded(lambda: gym.make(GRID), lambda: _poison("reward", float("inf")))
     _, _, _, infos = _step(venv)
     assert all(NON_FINITE_KEY not in info for info in infos)
     _, rewards, _, infos = _step(venv)
@@ -141,7 +129,7 @@ class _Still(gym.Env):
 
 
 def test_the_guard_names_the_observation_a_step_starts_from():
-    venv = _guarded(lambda: _Poison("observation"))
+    venv = _guarded(lambda: _poison("observation"))
     _step(venv)
     assert _step(venv)[3][0][NON_FINITE_KEY] == "a non-finite next observation (nan) from env 0"
     assert _step(venv)[3][0][NON_FINITE_KEY] == "a non-finite observation (nan) from env 0"  # the next step starts there
@@ -162,7 +150,7 @@ def test_the_guard_checks_terminal_observations():
 
 
 def test_the_guard_sits_outside_a_vec_normalize_and_checks_the_raw_values_too():
-    model = CACLA("MlpPolicy", VecNormalize(DummyVecEnv([lambda: _Poison("reward")])), learning_starts=10)
+    model = CACLA("MlpPolicy", VecNormalize(DummyVecEnv([lambda: _poison("reward")])), learning_starts=10)
     assert isinstance(model.get_env(), VecFiniteGuard) and model.get_vec_normalize_env() is not None
     env = model.get_env()
     env.reset()
