@@ -64,7 +64,7 @@ MountainCarContinuous-v0:
   intrinsic_reward: 1.0
 
 DMCPendulumSwingup-v0:
-  n_timesteps: 100000
+  n_timesteps: 100000  # agent steps: 200,000 simulator steps at action repeat 2 (the task suite's budget)
   policy: MlpPolicy
   # PIP's defaults plus a small intrinsic reward. From starts at rest near the bottom on one side, the swing-up needs
   # several pumping swings, further ahead than a 5-step plan sees; with the defaults the planner failed there in
@@ -75,7 +75,7 @@ DMCPendulumSwingup-v0:
   intrinsic_reward: 0.1
 
 DMCCartpoleSwingupSparse-v0:
-  n_timesteps: 100000
+  n_timesteps: 100000  # agent steps: 200,000 simulator steps at action repeat 2 (the task suite's budget)
   policy: MlpPolicy
   # PIP's defaults with 3-step returns for the critic. The task pays 1 a step only with the pole upright and the cart
   # centred, tens of steps of swinging away from the start; one-step returns move that reward back one step per
