@@ -34,9 +34,10 @@ def test_the_import_contracts_are_kept():
     result = lint_imports()
     assert result.returncode == 0, result.stdout[-6000:]
     # every contract of pyproject.toml ran (a contract left out of the config would not be counted)
-    for name in ("The lab above the library", "The library imports only", "sb3_pip.utils needs", "No circle"):
+    contracts = ("The lab above the library", "The library imports only", "sb3_pip.utils", "The environments", "No circle")
+    for name in contracts:
         assert any(line.startswith(name) and line.endswith("KEPT") for line in result.stdout.splitlines()), name
-    assert "Contracts: 4 kept, 0 broken." in result.stdout
+    assert f"Contracts: {len(contracts)} kept, 0 broken." in result.stdout
 
 
 def test_the_library_imports_only_sb3_torch_gymnasium_and_numpy():
