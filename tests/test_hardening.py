@@ -46,7 +46,7 @@ _SLOW_SAVE_CHILD = textwrap.dedent(
 
     what, path, marker = sys.argv[1], sys.argv[2], Path(sys.argv[3])
     model = quick_model(PIP if what in ("dynamics", "model") else CACLA, learning_starts=0 if what != "dynamics" else 40,
-                        **({"dynamics_model": "learned", "dynamics_epochs": 1} if what == "dynamics" else {}))
+                        **({"dynamics_model": "learned", "dynamics_kwargs": {"epochs": 1}} if what == "dynamics" else {}))
     model.learn(60)
     save = {
         "model": lambda: model.save(path),
@@ -155,7 +155,7 @@ def test_saving_where_no_file_can_be_written_names_the_path(tmp_path):
     for save in (model.save, model.save_replay_buffer, model.policy.save):
         with pytest.raises(OSError, match="a_file"):
             save(blocker / "model.zip")
-    pip = quick_model(PIP, dynamics_model="learned", learning_starts=40, dynamics_epochs=1)
+    pip = quick_model(PIP, dynamics_model="learned", learning_starts=40, dynamics_kwargs=dict(epochs=1))
     with pytest.raises(OSError, match=r"Cannot save the dynamics model to .*a_file"):
         pip.save_dynamics(blocker / "dynamics.pt")
 
@@ -187,7 +187,7 @@ class _WritesAMarker:
 
 
 def _learned_pip(**kwargs):
-    return quick_model(PIP, dynamics_model="learned", learning_starts=40, dynamics_epochs=1, **kwargs)
+    return quick_model(PIP, dynamics_model="learned", learning_starts=40, dynamics_kwargs=dict(epochs=1), **kwargs)
 
 
 def test_a_crafted_dynamics_file_runs_no_code(tmp_path):
@@ -517,7 +517,7 @@ def test_gamma_out_of_range_is_named_with_a_reward_model():
 @pytest.mark.parametrize(
     "model_class, kwargs",
     [
-        (PIP, dict(dynamics_model="learned", learning_starts=20, dynamics_epochs=1)),
+        (PIP, dict(dynamics_model="learned", learning_starts=20, dynamics_kwargs=dict(epochs=1))),
         (PIP, dict(dynamics_model="perfect")),
         (CACLA, {}),
     ],
@@ -571,14 +571,14 @@ BAD_ARGUMENTS = [
     ("both", dict(device="tpu"), "`device` must be a torch.device or its name \\('auto', 'cpu'"),
     # PIP and its policy, planner and dynamics models
     (PIP, dict(dynamics_kwargs=[("net_arch", [8])]), "dynamics_kwargs"),
-    (PIP, dict(dynamics_learning_rate=-1e-3), "dynamics_learning_rate"),
-    (PIP, dict(dynamics_epochs=0), "dynamics_epochs"),
-    (PIP, dict(dynamics_batch_size="256"), "dynamics_batch_size"),
-    (PIP, dict(dynamics_validation_fraction=1.0), "dynamics_validation_fraction"),
-    (PIP, dict(dynamics_validation_fraction="0.1"), "dynamics_validation_fraction"),
-    (PIP, dict(dynamics_train_freq=-1), "dynamics_train_freq"),
-    (PIP, dict(dynamics_train_freq=2.5), "dynamics_train_freq"),
-    (PIP, dict(dynamics_patience=0), "dynamics_patience"),
+    (PIP, dict(dynamics_kwargs=dict(learning_rate=-1e-3)), "dynamics_kwargs learning_rate"),
+    (PIP, dict(dynamics_kwargs=dict(epochs=0)), "dynamics_kwargs epochs"),
+    (PIP, dict(dynamics_kwargs=dict(batch_size="256")), "dynamics_kwargs batch_size"),
+    (PIP, dict(dynamics_kwargs=dict(validation_fraction=1.0)), "dynamics_kwargs validation_fraction"),
+    (PIP, dict(dynamics_kwargs=dict(validation_fraction="0.1")), "dynamics_kwargs validation_fraction"),
+    (PIP, dict(dynamics_kwargs=dict(train_freq=-1)), "dynamics_kwargs train_freq"),
+    (PIP, dict(dynamics_kwargs=dict(train_freq=2.5)), "dynamics_kwargs train_freq"),
+    (PIP, dict(dynamics_kwargs=dict(patience=0)), "dynamics_kwargs patience"),
     (PIP, dict(reward_model="yes"), "reward_model"),
     (PIP, dict(reward_model_kwargs="big"), "reward_model_kwargs"),
     (PIP, dict(reward_model=True, reward_model_kwargs=dict(width=3)), "reward_model_kwargs do not fit RewardModel"),
@@ -667,7 +667,7 @@ def _small(model_class, env, **kwargs):
     policy_kwargs = dict(
         net_arch=[8], **({"planner_kwargs": dict(n_particles=8, n_iterations=1, n_neighbors=4)} if model_class is PIP else {})
     )
-    extra = dict(dynamics_epochs=1) if model_class is PIP else {}
+    extra = dict(dynamics_kwargs=dict(epochs=1)) if model_class is PIP else {}
     return model_class(
         "MlpPolicy", env, learning_starts=20, batch_size=16, policy_kwargs=policy_kwargs, seed=0, **extra, **kwargs
     )

@@ -36,7 +36,7 @@ def test_run(model_class, env_id):
 @pytest.mark.parametrize("n_envs", [1, 2, 4])
 def test_vectorized_envs(model_class, n_envs):
     # PIP with its learned model: fitted on the transitions of all the environments
-    extra = dict(dynamics_model="learned", learning_starts=40, dynamics_epochs=2) if model_class is PIP else {}
+    extra = dict(dynamics_model="learned", learning_starts=40, dynamics_kwargs=dict(epochs=2)) if model_class is PIP else {}
     model = quick_model(model_class, GRID, n_envs=n_envs, gradient_steps=1, **extra)
     if n_envs > 1:  # one episode of each env (15 steps) between updates, one gradient step per episode
         assert (model.train_freq.frequency, model.train_freq.unit.value) == (15, "step")
@@ -69,7 +69,7 @@ def test_device(model_class, device):
 @pytest.mark.slow
 def test_deterministic(model_class):
     # PIP with its learned model: fitting the world model is part of what must repeat
-    extra = dict(dynamics_model="learned", learning_starts=50, dynamics_epochs=2) if model_class is PIP else {}
+    extra = dict(dynamics_model="learned", learning_starts=50, dynamics_kwargs=dict(epochs=2)) if model_class is PIP else {}
     results = []
     for _ in range(2):
         model = quick_model(model_class, seed=7, **extra)
@@ -118,7 +118,7 @@ def test_bad_spaces(model_class):
 # TD-error variance
 LOGGED = {
     PIP: (
-        dict(dynamics_model="learned", learning_starts=50, dynamics_epochs=2, verbose=0),
+        dict(dynamics_model="learned", learning_starts=50, dynamics_kwargs=dict(epochs=2), verbose=0),
         (300, 60),
         {
             "rollout/ep_rew_mean",

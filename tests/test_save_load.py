@@ -95,7 +95,7 @@ def test_save_load_policy(tmp_path, model_class, env_id):
 def test_a_policy_subclass_saves_its_own_arguments_with_nothing_to_list(tmp_path, model_class):
     base = POLICIES[model_class]
     model = quick_model(model_class, GRID)
-    extra = {"dynamics_model": model.policy.dynamics} if model_class is PIP else {}
+    extra = {"world_model": model.world_model} if model_class is PIP else {}
 
     class Scaled(base):  # type: ignore[valid-type, misc]
         def __init__(self, *args, scale: float = 1.0, **kwargs):

@@ -46,7 +46,7 @@ TINY_PIP_GRID = f"policy_kwargs:dict(net_arch=[16], features_extractor_kwargs=di
 TRAINING_RUNS: dict[str, list[str]] = {
     f"pip-{PENDULUM}": [
         "--algo", "pip", "--env", PENDULUM, "-n", "300", "--eval-freq", "150", "--eval-episodes", "2",
-        "--vec-env", "subproc", "-params", "n_envs:2", "learning_starts:100", "dynamics_epochs:5",
+        "--vec-env", "subproc", "-params", "n_envs:2", "learning_starts:100", "dynamics_kwargs:dict(epochs=5)",
         f"policy_kwargs:dict(net_arch=[16], {TINY_RBF_PENDULUM}, {TINY_PLANNER})",
     ],
     f"pip-{GRID}": [
@@ -68,7 +68,7 @@ TRAINING_RUNS: dict[str, list[str]] = {
 # needs two runs of an algorithm.
 SECOND_PIP_GRID_RUN = [
     "--algo", "pip", "--env", GRID, "-n", "240", "--eval-freq", "120", "--eval-episodes", "2", "-uuid", "-tb", "tb2",
-    "--seed", "1", "--log-interval", "1", "-params", "learning_starts:100", "dynamics_epochs:5", TINY_PIP_GRID,
+    "--seed", "1", "--log-interval", "1", "-params", "learning_starts:100", "dynamics_kwargs:dict(epochs=5)", TINY_PIP_GRID,
 ]  # fmt: skip
 COMMON_TRAIN_ARGS = ["-tb", "tb", "--seed", "0", "--log-interval", "1"]
 
@@ -470,7 +470,8 @@ def test_optimize_two_workers_share_a_journal(tmp_path):
     args = [
         "train", "--algo", "pip", "--env", GRID, "-n", "150", "-optimize", "--n-trials", "1", "--storage", storage,
         "--study-name", study_name, "--sampler", "random", "--no-optim-plots", "--n-evaluations", "1",
-        "--eval-episodes", "1", "--optimization-log-path", "trials", "-params", "learning_starts:50", "dynamics_epochs:2",
+        "--eval-episodes", "1", "--optimization-log-path", "trials", "-params", "learning_starts:50",
+        "dynamics_kwargs:dict(epochs=2)",
     ]  # fmt: skip
     results = run_jobs({f"worker{i}": [[*args, "--seed", str(i)]] for i in (1, 2)}, cwd=tmp_path)
     assert all("Number of finished trials" in output_of(results, name) for name in results)
@@ -504,7 +505,8 @@ def test_optimize_two_workers_share_a_journal(tmp_path):
 def test_sigkill_and_resume_from_checkpoint(tmp_path):
     args = [
         "train", "--algo", "pip", "--env", GRID, "-tb", "tb", "--eval-freq", "-1", "--seed", "0", "--log-interval", "1",
-        "--save-freq", "60", "--save-replay-buffer", "-params", "learning_starts:50", "dynamics_epochs:2", TINY_PIP_GRID,
+        "--save-freq", "60", "--save-replay-buffer", "-params", "learning_starts:50", "dynamics_kwargs:dict(epochs=2)",
+        TINY_PIP_GRID,
     ]  # fmt: skip
     run = tmp_path / "logs" / "pip" / f"{GRID}_1"
     with open(tmp_path / "killed.log", "w") as log:

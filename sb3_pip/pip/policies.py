@@ -149,8 +149,6 @@ class PIPPolicy(ValueCriticPolicy):
         self.last_plan: PlanResult | None = None
         #: ``(B,)`` disagreement of the ensemble's members along the last best plans (``None`` without an ensemble)
         self.last_disagreement: th.Tensor | None = None
-        #: whether deterministic plans use the warm-start memory: in a predict() given episode_start
-        self._eval_memory = False
         self._build(lr_schedule)
         if world_model is not None:
             self.set_world_model(world_model)
@@ -283,6 +281,10 @@ class PIPPolicy(ValueCriticPolicy):
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
 
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        # SB3's path (forward): deterministic plans start from scratch, exploring ones keep their warm start
+        return self.plan(observation, deterministic, memory=not deterministic)
+
     def row_generators(self, obs: th.Tensor) -> list[th.Generator]:
         """The random numbers of deterministic plans: one generator per row of ``obs`` ``(B, obs_dim)``, seeded from
         ``planner_seed`` and that row's float32 bytes only (BLAKE2b), so a row's plan does not depend on the other
@@ -300,7 +302,14 @@ class PIPPolicy(ValueCriticPolicy):
     def _seed_salt(self) -> bytes:
         return hashlib.blake2b(str(self.planner_seed).encode(), digest_size=16).digest()
 
-    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+    def plan(self, observation: PyTorchObs, deterministic: bool = False, memory: bool = True) -> th.Tensor:
+        """
+        The first action of the best plan for each row of ``observation`` ``(B, obs_dim)``, in the action space's units.
+
+        :param observation: the observations, a tensor on the policy's device
+        :param deterministic: plan with the evaluation planner and per-row random numbers (:meth:`row_generators`)
+        :param memory: use (and update) the planner's warm-start memory
+        """
         assert isinstance(observation, th.Tensor)
         obs = observation.float()
         if obs.ndim != 2 or obs.shape[0] == 0:
@@ -314,7 +323,6 @@ class PIPPolicy(ValueCriticPolicy):
             planner.to(obs.device)
         # deterministic: per-row random numbers, and the warm-start memory only where predict() was given episode_start
         generator = self.row_generators(obs) if deterministic else None
-        memory = self._eval_memory or not deterministic
         with th.no_grad():
             explore = not deterministic
             objective = lambda plans: self.plan_values(obs, plans, explore)  # noqa: E731
@@ -375,11 +383,18 @@ class PIPPolicy(ValueCriticPolicy):
         if episode_start is not None:
             planner = self.eval_planner if deterministic else self.planner
             planner.reset(np.asarray(episode_start, dtype=bool).reshape(-1))
-        self._eval_memory = episode_start is not None
-        try:
-            return super().predict(observation, state, episode_start, deterministic)
-        finally:
-            self._eval_memory = False
+        # SB3's BasePolicy.predict, with the memory decided here: its _predict cannot be told about episode_start
+        self.set_training_mode(False)
+        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
+            raise ValueError(
+                "predict() got a tuple (obs, info), as a Gymnasium env's reset() returns: pass the observation alone."
+            )
+        obs_tensor, vectorized_env = self.obs_to_tensor(observation)
+        actions = self.plan(obs_tensor, deterministic, memory=episode_start is not None or not deterministic)
+        actions_np = np.clip(
+            actions.cpu().numpy().reshape((-1, *self.action_space.shape)), self.action_space.low, self.action_space.high
+        )
+        return (actions_np if vectorized_env else actions_np.squeeze(axis=0)), state
 
     def record_planning(self, logger: Logger, elapsed: float, n_envs: int) -> None:
         """Record the last plans (``planner/best_value``, ``mean_value``, an ensemble's ``disagreement``) and their
