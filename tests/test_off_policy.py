@@ -10,7 +10,7 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize, unwrap_vec_wrapper
 
@@ -18,6 +18,7 @@ from sb3_pip import CACLA, PIP, CACLAPolicy, PIPPolicy
 from sb3_pip.common.env_defaults import env_attr
 from sb3_pip.common.finite_guard import NON_FINITE_KEY, VecFiniteGuard, guard_finite, taken_back
 from sb3_pip.common.off_policy import DEFAULT_TOTAL_TIMESTEPS, ValueCriticAlgorithm
+from sb3_pip.common.rollout_budget import episode_step_limit
 from sb3_pip.common.value_critic import ValueCriticPolicy, optimizer_step
 from tests.space_envs import Poisoned
 
@@ -151,8 +152,9 @@ def test_the_guard_checks_terminal_observations():
 
 def test_the_guard_sits_outside_a_vec_normalize_and_checks_the_raw_values_too():
     model = CACLA("MlpPolicy", VecNormalize(DummyVecEnv([lambda: _poison("reward")])), learning_starts=10)
-    assert isinstance(model.get_env(), VecFiniteGuard) and model.get_vec_normalize_env() is not None
-    env = model.get_env()
+    env = model.env
+    assert isinstance(env, VecFiniteGuard) and isinstance(env.venv, VecNormalize)
+    assert model.get_env() is env.venv and model.get_vec_normalize_env() is env.venv  # the guard is the loop's own
     env.reset()
     _step(env)
     assert "reward (nan)" in _step(env)[3][0][NON_FINITE_KEY]
@@ -160,13 +162,25 @@ def test_the_guard_sits_outside_a_vec_normalize_and_checks_the_raw_values_too():
 
 def test_the_guard_wraps_each_env_once(tmp_path):
     model = CACLA(GRID, learning_starts=10, policy_kwargs=dict(net_arch=[8]))
-    env = model.get_env()
+    env = model.env
     assert isinstance(env, VecFiniteGuard) and guard_finite(env) is env
     model.set_env(env)
     model.save(tmp_path / "model.zip")
     loaded = CACLA.load(tmp_path / "model.zip", env=env)
-    for guarded in (model.get_env(), loaded.get_env()):
+    for other in (model.get_env(), loaded.get_env()):
+        model.set_env(other)
+    for guarded in (model.env, loaded.env):
         assert isinstance(guarded, VecFiniteGuard) and unwrap_vec_wrapper(guarded.venv, VecFiniteGuard) is None
+
+
+def test_an_eval_callback_finds_the_training_env_as_sb3_wrapped_it(recwarn):
+    def normalized():
+        return VecNormalize(make_vec_env(GRID, n_envs=1, seed=0, vec_env_cls=DummyVecEnv))
+
+    model = CACLA("MlpPolicy", normalized(), learning_starts=10, policy_kwargs=dict(net_arch=[8]))
+    evaluation = EvalCallback(normalized(), eval_freq=10, n_eval_episodes=1)
+    model.learn(20, callback=evaluation)  # syncs the VecNormalize statistics, walking both wrapper chains in step
+    assert evaluation.n_calls == 20 and not [w for w in recwarn if "not of the same type" in str(w.message)]
 
 
 @pytest.mark.parametrize("optimize_memory_usage", [False, True])
@@ -210,7 +224,8 @@ class _Rollouts(BaseCallback):
 def test_a_rollout_in_episodes_calls_its_callback_as_sb3_does_and_ends_at_the_budget(index):
     model = both()[index]
     callback = _Rollouts()
-    model.learn(20, callback=callback)  # grid-world episodes of 15 steps: one whole, then 5 steps at the budget
+    model.learn(20, callback=callback)  # grid-world episodes of 15 steps: one whole (in one call of SB3's rollout),
+    # then 5 steps at the budget (one step per call)
     steps = [(k, 0) for k in range(1, 16)]
     assert callback.events == ["start", *steps, "end", "start", *steps[:5], "end"]
     assert model.num_timesteps == 20 and callback.n_calls == 20
@@ -223,6 +238,12 @@ def test_a_callback_that_stops_training_ends_the_rollout_as_in_sb3(index):
     model.learn(40, callback=callback)
     assert callback.events == ["start", *[(k, 0) for k in range(1, 8)]]  # no rollout end, as SB3's collect_rollouts
     assert model.num_timesteps == 7
+
+
+def test_the_episode_limit_of_an_environment_is_its_time_limit():
+    assert episode_step_limit(make_vec_env(GRID, n_envs=2)) == 15
+    unlimited = DummyVecEnv([lambda: gym.make(GRID).unwrapped])  # the spec's limit, with no TimeLimit to keep it
+    assert episode_step_limit(unlimited) is None and episode_step_limit(None) is None
 
 
 def test_the_algorithms_use_no_private_machinery_of_sb3():

@@ -7,11 +7,12 @@ environment's defaults (:mod:`~sb3_pip.common.env_defaults`), the files (:mod:`~
 rollout budget (:mod:`~sb3_pip.common.rollout_budget`) and the non-finite guard (:mod:`~sb3_pip.common.finite_guard`).
 
 It overrides these documented methods of SB3's ``OffPolicyAlgorithm`` (and calls SB3's in each): ``_wrap_env`` (the
-non-finite guard and flat observations), ``_convert_train_freq`` (episodes with several envs), ``_setup_learn``
-(``learn()``'s budget), ``collect_rollouts`` (the budget, with an episode-based ``train_freq``), ``_sample_action``
-(random actions from a non-finite observation), ``_store_transition`` (episode ends, the standardised features'
-statistics, leaving a non-finite step out), ``dump_logs`` (``rollout/non_finite_skipped``), ``learn`` and
-``predict`` (torch threads), and, through :class:`~sb3_pip.common.model_files.ModelFiles`, the file methods.
+non-finite guard and flat observations), ``get_env`` (without the guard), ``_convert_train_freq`` (episodes with
+several envs), ``_setup_learn`` (``learn()``'s budget), ``collect_rollouts`` (the budget, with an episode-based
+``train_freq``), ``_sample_action`` (random actions from a non-finite observation), ``_store_transition`` (episode ends,
+the standardised features' statistics, leaving a non-finite step out), ``dump_logs`` (``rollout/non_finite_skipped``),
+``learn`` and ``predict`` (torch threads), and, through :class:`~sb3_pip.common.model_files.ModelFiles`, the file
+methods.
 """
 
 from __future__ import annotations
@@ -36,11 +37,11 @@ from sb3_pip.common.critic_arguments import check_critic_arguments, convert_epis
 from sb3_pip.common.env_defaults import default_features_kwargs
 from sb3_pip.common.env_defaults import env_attr as env_attr  # re-exported: its home before the split
 from sb3_pip.common.features import update_normalizers
-from sb3_pip.common.finite_guard import guard_finite, non_finite_problem, taken_back
+from sb3_pip.common.finite_guard import VecFiniteGuard, guard_finite, non_finite_problem, taken_back
 from sb3_pip.common.flatten import flatten_dict_observations
 from sb3_pip.common.images import refuse_images
 from sb3_pip.common.model_files import ModelFiles
-from sb3_pip.common.rollout_budget import ONE_STEP, RolloutBudget, collect_within_budget
+from sb3_pip.common.rollout_budget import ONE_STEP, RolloutBudget, collect_within_budget, episode_step_limit
 from sb3_pip.common.threads import torch_threads, with_torch_threads
 from sb3_pip.common.timing import PhaseClock
 
@@ -183,6 +184,13 @@ class ValueCriticAlgorithm(ModelFiles):
         policy sees."""
         return guard_finite(flatten_dict_observations(OffPolicyAlgorithm._wrap_env(env, verbose, monitor_wrapper)))
 
+    def get_env(self) -> VecEnv | None:
+        """SB3's training environment, as SB3 wrapped it: without the non-finite guard, which only the training loop
+        needs, so that SB3's tools that compare it with an evaluation environment (``EvalCallback``'s type check and
+        its sync of ``VecNormalize`` statistics, which walks both wrapper chains in step) find the chain they expect."""
+        env = super().get_env()
+        return env.venv if isinstance(env, VecFiniteGuard) else env
+
     def _default_features_kwargs(self) -> None:
         """The RBF grid where asked or declared by the environment, else standardised observations
         (:func:`~sb3_pip.common.env_defaults.default_features_kwargs`)."""
@@ -197,9 +205,11 @@ class ValueCriticAlgorithm(ModelFiles):
     # --- collecting -----------------------------------------------------------------------------------------------
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, BaseCallback]:
-        """SB3's, keeping ``learn()``'s ``total_timesteps`` (as SB3 returns it) for the rollout budget."""
+        """SB3's, keeping ``learn()``'s ``total_timesteps`` (as SB3 returns it) and the environment's episode limit for
+        the rollout budget."""
         total_timesteps, callback = super()._setup_learn(*args, **kwargs)
         self.rollout_budget.total_timesteps = total_timesteps
+        self.rollout_budget.episode_limit = episode_step_limit(self.env)
         return total_timesteps, callback
 
     def collect_rollouts(
@@ -216,18 +226,19 @@ class ValueCriticAlgorithm(ModelFiles):
         collected, where SB3 would go on to the end of the episode (forever in an environment whose episodes never
         end): the steps collected are trained on as a rollout of their own and ``learn()`` returns at its budget
         (:func:`~sb3_pip.common.rollout_budget.collect_within_budget`, which calls SB3's ``collect_rollouts`` one step
-        at a time: SB3 has no hook to end a rollout early). A ``train_freq`` in steps keeps SB3's rule (the last
-        rollout is collected whole)."""
-        self.rollout_budget.rollout_steps = 0
+        at a time: SB3 has no hook to end a rollout early; in one call where the episodes' time limit ends the rollout
+        before the budget). A ``train_freq`` in steps keeps SB3's rule (the last rollout is collected whole)."""
+        budget = self.rollout_budget
+        budget.rollout_steps = 0
         base = super().collect_rollouts
-        if not self.rollout_budget.ends_rollouts(train_freq):
+        if not budget.ends_rollouts(train_freq) or not budget.may_be_reached(self.num_timesteps, train_freq, env.num_envs):
             return base(env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval)
 
         def collect_step(step_callback: BaseCallback) -> RolloutReturn:
             return base(env, step_callback, ONE_STEP, replay_buffer, action_noise, learning_starts, log_interval)
 
         def budget_spent() -> bool:
-            return self.num_timesteps >= self.rollout_budget.total_timesteps
+            return self.num_timesteps >= budget.total_timesteps
 
         return collect_within_budget(collect_step, env, callback, train_freq, budget_spent)
 

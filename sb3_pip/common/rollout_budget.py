@@ -5,8 +5,9 @@ The rollout budget: with an episode-based ``train_freq``, a rollout of PIP or CA
 SB3's ``collect_rollouts`` goes on to the end of the episode (forever in an environment whose episodes never end).
 :func:`collect_within_budget` collects the rollout with SB3's own ``collect_rollouts``, one step per call, and stops
 at ``train_freq``'s episodes or at the budget; :class:`StepCallback` hands each step's callback calls on, leaving the
-rollout's start and end to the whole rollout. A ``train_freq`` in steps keeps SB3's rule (the last rollout is collected
-whole).
+rollout's start and end to the whole rollout. A rollout whose episodes end before the budget whatever happens (their
+time limit says so, :meth:`RolloutBudget.may_be_reached`) is SB3's rollout in one call. A ``train_freq`` in steps keeps
+SB3's rule (the last rollout is collected whole).
 """
 
 from __future__ import annotations
@@ -15,12 +16,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import RolloutReturn, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["ONE_STEP", "RolloutBudget", "StepCallback", "collect_within_budget"]
+from sb3_pip.common.env_defaults import env_attr
+
+__all__ = ["ONE_STEP", "RolloutBudget", "StepCallback", "collect_within_budget", "episode_step_limit"]
 
 #: the ``train_freq`` of one call of SB3's ``collect_rollouts`` inside a rollout
 ONE_STEP = TrainFreq(1, TrainFrequencyUnit.STEP)
@@ -34,10 +38,19 @@ class RolloutBudget:
     total_timesteps: int = 0
     #: environment steps (one per call of ``env.step``, all envs together) collected in the current rollout
     rollout_steps: int = 0
+    #: the most steps an episode of the training environment takes (:func:`episode_step_limit`), or ``None``
+    episode_limit: int | None = None
 
     def ends_rollouts(self, train_freq: TrainFreq) -> bool:
         """Whether a rollout ends at the budget: with an episode-based ``train_freq``."""
         return train_freq.unit == TrainFrequencyUnit.EPISODE
+
+    def may_be_reached(self, num_timesteps: int, train_freq: TrainFreq, n_envs: int) -> bool:
+        """Whether a rollout of ``train_freq`` episodes from ``num_timesteps`` can reach ``total_timesteps`` before it
+        ends: always without an episode limit; with one, its episodes end within ``frequency * episode_limit`` steps."""
+        if self.episode_limit is None:
+            return True
+        return num_timesteps + train_freq.frequency * self.episode_limit * n_envs > self.total_timesteps
 
     def another_step_follows(self, num_timesteps: int, train_freq: TrainFreq) -> bool:
         """After an environment step of ``learn()``: whether another one follows, in this rollout or in the next (a
@@ -46,6 +59,15 @@ class RolloutBudget:
         if num_timesteps < self.total_timesteps:
             return True
         return not self.ends_rollouts(train_freq) and should_collect_more_steps(train_freq, self.rollout_steps, 0)
+
+
+def episode_step_limit(env: VecEnv | None) -> int | None:
+    """The most steps an episode of ``env`` takes: the ``max_episode_steps`` of its spec where each of its envs is
+    wrapped in a ``TimeLimit``; ``None`` where that cannot be told."""
+    if env is None or not all(env.env_is_wrapped(TimeLimit)):
+        return None
+    limit = getattr(env_attr(env, "spec"), "max_episode_steps", None)
+    return limit if isinstance(limit, int) and limit >= 1 else None
 
 
 class StepCallback(BaseCallback):
