@@ -1,9 +1,18 @@
+import os
+from pathlib import Path
+
 import pytest
 import torch as th
 
 # Small matrix products on these 2-core machines are much slower with 2 BLAS threads than with 1 (measured):
 # the suite runs single-threaded, as the benchmarks do.
 th.set_num_threads(1)
+
+# pyswarms (the reference PSO) reconfigures logging each time an optimizer is built: its default configuration closes
+# every handler there is, among them the one absl (imported by dm_control) keeps on the stream that pytest captured
+# stderr into, which closes pytest's capture for every later test of the process ("lost sys.stderr"), and it writes
+# report.log into the working folder. Its LOG_CFG file is used instead: a configuration that changes nothing.
+os.environ.setdefault("LOG_CFG", str(Path(__file__).with_name("pyswarms_logging.yml")))
 
 
 def module_fixture_group(item: pytest.Item) -> str | None:
