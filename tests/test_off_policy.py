@@ -242,7 +242,7 @@ def test_a_callback_that_stops_training_ends_the_rollout_as_in_sb3(index):
 
 def test_the_episode_limit_of_an_environment_is_its_time_limit():
     assert episode_step_limit(make_vec_env(GRID, n_envs=2)) == 15
-    unlimited = DummyVecEnv([lambda: gym.make(GRID).unwrapped])  # the spec's limit, with no TimeLimit to keep it
+    unlimited = DummyVecEnv([lambda: gym.make(GRID).unwrapped])  # the spec of the env beneath the TimeLimit has none
     assert episode_step_limit(unlimited) is None and episode_step_limit(None) is None
 
 

@@ -16,7 +16,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import RolloutReturn, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import should_collect_more_steps
@@ -62,10 +61,8 @@ class RolloutBudget:
 
 
 def episode_step_limit(env: VecEnv | None) -> int | None:
-    """The most steps an episode of ``env`` takes: the ``max_episode_steps`` of its spec where each of its envs is
-    wrapped in a ``TimeLimit``; ``None`` where that cannot be told."""
-    if env is None or not all(env.env_is_wrapped(TimeLimit)):
-        return None
+    """The most steps an episode of ``env`` takes: the ``max_episode_steps`` of its spec, which Gymnasium's
+    ``TimeLimit`` reports (the spec of an environment without one has none); ``None`` where there is none."""
     limit = getattr(env_attr(env, "spec"), "max_episode_steps", None)
     return limit if isinstance(limit, int) and limit >= 1 else None
 
