@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import is_vecenv_wrapped
 
 from sb3_pip import CACLA, PIP
@@ -47,7 +48,7 @@ def settings(model_class):
     policy_kwargs = dict(net_arch=list(SMALL_NET))
     if model_class is PIP:
         policy_kwargs["planner_kwargs"] = dict(FAST_PLANNER)
-        return dict(learning_starts=60, dynamics_epochs=2, policy_kwargs=policy_kwargs, seed=0)
+        return dict(learning_starts=60, dynamics_kwargs=dict(epochs=2), policy_kwargs=policy_kwargs, seed=0)
     return dict(learning_starts=30, batch_size=32, action_noise=0.1, policy_kwargs=policy_kwargs, seed=0)
 
 
@@ -106,6 +107,30 @@ def test_dict_observations_are_flattened(model_class, policy, tmp_path):
     model.save(tmp_path / "model.zip")
     loaded = model_class.load(tmp_path / "model.zip", env=DriftEnv(dim=3, dict_obs=True))
     np.testing.assert_allclose(loaded.predict(obs, episode_start=fresh, deterministic=True)[0], actions)
+
+
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_a_model_trained_on_dict_observations_acts_on_them(model_class, tmp_path):
+    env = DriftEnv(dim=3, dict_obs=True)
+    model = model_class("MultiInputPolicy", env, **settings(model_class))
+    model.learn(70)
+    assert model.dict_observation_space == env.observation_space
+    obs, _ = env.reset(seed=1)
+    flat = np.concatenate([np.asarray(obs[key], dtype=np.float32).reshape(-1) for key in env.observation_space.spaces])
+    one, _ = model.predict(obs, deterministic=True)  # one Dict observation, as the environment gives it
+    assert one.shape == env.action_space.shape
+    np.testing.assert_array_equal(one, model.predict(flat, deterministic=True)[0])
+    batch = {key: np.stack([value, value]) for key, value in obs.items()}  # a VecEnv's batch of two
+    actions, _ = model.predict(batch, deterministic=True)
+    np.testing.assert_allclose(actions, np.stack([one, one]), rtol=0, atol=1e-6)  # a batched matmul may round apart
+    mean, _ = evaluate_policy(model, DriftEnv(dim=3, dict_obs=True), n_eval_episodes=1, deterministic=True)
+    assert np.isfinite(mean)
+    model.save(tmp_path / "dict.zip")
+    loaded = model_class.load(tmp_path / "dict.zip")  # no env: the Dict space travels in the file
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], one)
+    assert np.isfinite(evaluate_policy(loaded, DriftEnv(dim=3, dict_obs=True), n_eval_episodes=1)[0])
+    with pytest.raises(ValueError, match="keys"):
+        model.predict({"other": flat}, deterministic=True)
 
 
 def test_discrete_actions_keep_their_error():

@@ -30,6 +30,34 @@ def flat_box(space: spaces.Dict) -> spaces.Box:
         return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
 
 
+def flatten_dict_observation(space: spaces.Dict, observation: dict[str, Any]) -> np.ndarray:
+    """
+    A ``Dict`` observation (one, or a batch whose entries have a leading batch dimension) as the float32 vector(s)
+    :class:`VecFlattenObservation` makes of it: ``(dim,)`` for one, ``(n, dim)`` for a batch.
+
+    :param space: the ``Dict`` observation space of ``Box`` entries the model was trained on
+    :param observation: the observation, a dict with the space's keys
+    :raises ValueError: for keys that are not the space's, or entries of the wrong shape
+    """
+    if set(observation) != set(space.spaces):
+        raise ValueError(
+            f"The observation's keys {sorted(observation)} are not those of the Dict space the model was trained on, "
+            f"{sorted(space.spaces)}: pass the observation of that environment."
+        )
+    entries = {key: np.asarray(observation[key], dtype=np.float32) for key in space.spaces}
+    first_key = next(iter(space.spaces))
+    first = entries[first_key]
+    batched = first.shape != space.spaces[first_key].shape
+    lead = first.shape[:1] if batched else ()
+    for key, sub in space.spaces.items():
+        if entries[key].shape != (*lead, *sub.shape):  # type: ignore[misc]
+            raise ValueError(
+                f"Observation entry {key!r} has shape {entries[key].shape}, expected {sub.shape} (one observation) or "
+                f"(n, *{sub.shape}) (a batch, as for {first_key!r})."
+            )
+    return np.concatenate([entries[key].reshape(*lead, -1) for key in space.spaces], axis=-1)
+
+
 class VecFlattenObservation(VecEnvWrapper):
     """
     A VecEnv wrapper that turns ``Dict`` observations of ``Box`` entries into one float32 vector per env: each entry

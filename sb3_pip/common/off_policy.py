@@ -29,7 +29,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import polyak_update
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 from torch import nn
 
 from sb3_pip.common.checks import check_device, check_int_arg
@@ -38,7 +38,7 @@ from sb3_pip.common.env_defaults import default_features_kwargs
 from sb3_pip.common.env_defaults import env_attr as env_attr  # re-exported: its home before the split
 from sb3_pip.common.features import update_normalizers
 from sb3_pip.common.finite_guard import VecFiniteGuard, guard_finite, non_finite_problem, taken_back
-from sb3_pip.common.flatten import flatten_dict_observations
+from sb3_pip.common.flatten import VecFlattenObservation, flatten_dict_observation, flatten_dict_observations
 from sb3_pip.common.images import refuse_images
 from sb3_pip.common.model_files import ModelFiles
 from sb3_pip.common.rollout_budget import ONE_STEP, RolloutBudget, collect_within_budget, episode_step_limit
@@ -168,6 +168,10 @@ class ValueCriticAlgorithm(ModelFiles):
         self.phase_clock = PhaseClock()
         #: environment transitions left out of the replay buffer for a non-finite value (``skip_non_finite=True``)
         self.non_finite_skipped = 0
+        #: the ``Dict`` observation space of the environment before it was flattened (``None``: it was a ``Box``), so
+        #: that :meth:`predict` takes that environment's own observations; saved with the model
+        flattener = unwrap_vec_wrapper(self.env, VecFlattenObservation) if self.env is not None else None
+        self.dict_observation_space = flattener.dict_space if flattener is not None else None
 
     # --- construction ---------------------------------------------------------------------------------------------
 
@@ -371,5 +375,17 @@ class ValueCriticAlgorithm(ModelFiles):
                 progress_bar=progress_bar,
             )
 
-    #: SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after)
-    predict = with_torch_threads(OffPolicyAlgorithm.predict)
+    @with_torch_threads
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after). A model
+        trained on ``Dict`` observations takes them as that environment gives them (one, or a batch from a VecEnv),
+        flattened as in training (:func:`~sb3_pip.common.flatten.flatten_dict_observation`)."""
+        if isinstance(observation, dict) and self.dict_observation_space is not None:
+            observation = flatten_dict_observation(self.dict_observation_space, observation)
+        return super().predict(observation, state, episode_start, deterministic)
