@@ -38,7 +38,7 @@ from sb3_pip.common.env_defaults import default_features_kwargs
 from sb3_pip.common.env_defaults import env_attr as env_attr  # re-exported: its home before the split
 from sb3_pip.common.features import update_normalizers
 from sb3_pip.common.finite_guard import VecFiniteGuard, guard_finite, non_finite_problem, taken_back
-from sb3_pip.common.flatten import VecFlattenObservation, flatten_dict_observation, flatten_dict_observations
+from sb3_pip.common.flatten import VecFlattenObservation, flatten_dict_observations
 from sb3_pip.common.images import refuse_images
 from sb3_pip.common.model_files import ModelFiles
 from sb3_pip.common.rollout_budget import ONE_STEP, RolloutBudget, collect_within_budget, episode_step_limit
@@ -199,6 +199,12 @@ class ValueCriticAlgorithm(ModelFiles):
         """The RBF grid where asked or declared by the environment, else standardised observations
         (:func:`~sb3_pip.common.env_defaults.default_features_kwargs`)."""
         self.policy_kwargs = default_features_kwargs(self.policy_kwargs, self.env)
+
+    def _setup_model(self) -> None:
+        """SB3's set-up; the policy learns the ``Dict`` space observations are flattened from, to take them in
+        ``predict``."""
+        super()._setup_model()
+        self.policy.dict_observation_space = self.dict_observation_space  # type: ignore[union-attr]
 
     def _convert_train_freq(self) -> None:
         """SB3 trains per episode only with one env: see
@@ -375,17 +381,6 @@ class ValueCriticAlgorithm(ModelFiles):
                 progress_bar=progress_bar,
             )
 
-    @with_torch_threads
-    def predict(
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after). A model
-        trained on ``Dict`` observations takes them as that environment gives them (one, or a batch from a VecEnv),
-        flattened as in training (:func:`~sb3_pip.common.flatten.flatten_dict_observation`)."""
-        if isinstance(observation, dict) and self.dict_observation_space is not None:
-            observation = flatten_dict_observation(self.dict_observation_space, observation)
-        return super().predict(observation, state, episode_start, deterministic)
+    #: SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after); a model trained
+    #: on ``Dict`` observations takes them as that environment gives them (see ``ValueCriticPolicy.obs_to_tensor``)
+    predict = with_torch_threads(OffPolicyAlgorithm.predict)

@@ -7,15 +7,17 @@ import math
 import os
 from typing import Any, ClassVar
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel, BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.type_aliases import PyTorchObs, ReplayBufferSamples
 from torch import nn
 from torch.nn import functional as F
 
 from sb3_pip.common.checks import check_activation, check_kwargs, non_finite_rows
+from sb3_pip.common.flatten import flatten_dict_observation
 from sb3_pip.common.images import image_observation_error, is_image_space
 from sb3_pip.utils.files import write_atomically
 
@@ -212,6 +214,8 @@ class ValueCriticPolicy(BasePolicy):
         )
         self.net_arch = net_arch
         self.activation_fn = activation_fn
+        #: the ``Dict`` observation space the algorithm flattens observations from (``None``: a ``Box`` env)
+        self.dict_observation_space: spaces.Dict | None = None
 
     @classmethod
     def check_spaces(cls, observation_space: spaces.Space, action_space: spaces.Space) -> None:
@@ -230,6 +234,14 @@ class ValueCriticPolicy(BasePolicy):
         for kind, space in (("action", action_space), ("observation", observation_space)):
             if space.shape[0] == 0:
                 raise ValueError(f"{name} needs at least one {kind} dimension, got {space}: the {kind} space is empty.")
+
+    def obs_to_tensor(self, observation: np.ndarray | dict[str, np.ndarray]) -> tuple[PyTorchObs, bool]:
+        """SB3's ``obs_to_tensor``; a ``Dict`` observation (one, or a VecEnv's batch) of the space the algorithm
+        flattened in training (``dict_observation_space``, set by it) is flattened the same way first
+        (:func:`~sb3_pip.common.flatten.flatten_dict_observation`)."""
+        if isinstance(observation, dict) and self.dict_observation_space is not None:
+            observation = flatten_dict_observation(self.dict_observation_space, observation)
+        return super().obs_to_tensor(observation)
 
     def check_finite_observations(self, obs: th.Tensor, why: str) -> None:
         """A ``ValueError`` naming the rows of a batch of observations ``(n, obs_dim)`` that hold a NaN or infinite
