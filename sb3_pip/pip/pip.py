@@ -35,20 +35,13 @@ class PIP(ValueCriticAlgorithm):
     Paper: "Planning-integrated Policy for Efficient Reinforcement Learning in Sparse-reward Environments",
     C. Wulur, C. Weber, S. Wermter, IJCNN 2021. Original code: https://github.com/ctoto93/pip
 
-    Defaults: the critic's input is the environment's RBF grid where it declares one (``rbf_n_centers``: the paper's
-    two tasks) or ``features_extractor_kwargs`` ask for it, else the observation standardised with statistics learned
-    from the data (:class:`~sb3_pip.common.features.NormalizedFeaturesExtractor`: any 1-D ``Box``, bounded or not;
-    ``Dict`` observations of ``Box`` entries are flattened first). A 256-256 relu critic bootstrapping from itself,
-    Adam 1e-3, batch 256, gamma 0.95, replay 1e6, as many critic updates as environment steps at the end of each
-    episode; PSO with 50 particles, 3 iterations, c1 = c2 = 1.4, w = 0.7, 20 neighbours, plans of 5 steps; a learned
-    dynamics model fitted on the ``learning_starts`` random steps that keeps learning online from the replay buffer
-    (up to 100 gradient steps every 100 environment steps, with early stopping). Planner settings go through
-    ``policy_kwargs=dict(planner_kwargs=dict(...))``, the critic's through ``policy_kwargs=dict(net_arch=...)``, the
-    dynamics model's (and its fit's) through ``dynamics_kwargs=dict(...)``.
-
-    Every model of the environment (dynamics, reward model, novelty) is a part of one
-    :class:`~sb3_pip.common.world_model.WorldModel` (``policy.world_model``): the planner unrolls plans through it,
-    :meth:`train` fits it once per update after the critic's steps, and it is saved with the policy.
+    Defaults (chosen by measurement, see the docs' PIP page): the critic reads the environment's RBF grid where it
+    declares one, else standardised observations (``Dict`` observations of ``Box`` entries are flattened first); a
+    256-256 critic, one update per environment step at each episode's end; PSO with 50 particles, 3 iterations and
+    plans of 5 steps (``policy_kwargs=dict(planner_kwargs=...)``); a learned dynamics model fitted on the
+    ``learning_starts`` random steps, then online (``dynamics_kwargs``). Every model of the environment is a part of
+    one :class:`~sb3_pip.common.world_model.WorldModel` (``policy.world_model``), fitted once per update after the
+    critic and saved with the policy.
 
     :param policy: the policy (``"MlpPolicy"`` or :class:`PIPPolicy`); an environment id given here with no ``env``
         is taken as the environment (``PIP("SparsePendulum-v0")``)
