@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,11 +14,40 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(tmp_path: Path, *arguments: str) -> dict:
+# The benchmark with its models made tiny: each model the benchmark builds gets a short random warm-up, and PIP a swarm
+# of 4 particles, one iteration and plans of 2 steps; torch's default is one thread (OMP_NUM_THREADS=1), since the
+# thread trap's case with torch's default threads beside its busy process is the slowdown it measures (minutes here).
+# Its records are checked, not its speed; torch's setting given back is tested in tests/test_threads.py.
+TINY = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import throughput
+
+def tiny_build(algo, task, seed=0, **hyperparams):
+    import gymnasium as gym
+    import sparse_envs  # noqa: F401
+    from sb3_pip.experiments.specs import AlgoConfig
+    from sb3_pip.experiments.training import build_model
+
+    planner = dict(n_particles=4, n_iterations=1, plan_length=2, n_neighbors=2)
+    policy_kwargs = dict(planner_kwargs=planner) if algo == "pip" else {}
+    hyperparams = {"learning_starts": 20, **hyperparams}
+    config = AlgoConfig(algo, throughput.section_or_defaults(algo, task), hyperparams, policy_kwargs)
+    return build_model(config, task, gym.make(task), seed)
+
+throughput.build = tiny_build
+sys.argv = ["benchmarks/throughput.py", *sys.argv[2:]]
+throughput.main()
+"""
+
+
+def run(tmp_path: Path, *arguments: str, tiny: bool = False) -> dict:
     out = tmp_path / "throughput.json"
-    command = [sys.executable, str(ROOT / "benchmarks" / "throughput.py"), *arguments, "--out", str(out)]
+    script = ["-c", TINY, str(ROOT / "benchmarks")] if tiny else [str(ROOT / "benchmarks" / "throughput.py")]
+    command = [sys.executable, *script, *arguments, "--out", str(out)]
     # no wall-clock limit of its own: a tiny budget, and pytest-timeout for a hang (a busy machine only makes it slower)
-    subprocess.run(command, check=True, cwd=ROOT, capture_output=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1"} if tiny else None
+    subprocess.run(command, check=True, cwd=ROOT, capture_output=True, env=env)
     return json.loads(out.read_text())
 
 
@@ -26,11 +56,12 @@ def test_throughput_and_thread_trap_records(tmp_path: Path) -> None:
     result = run(
         tmp_path,
         *("--parts", "throughput", "trap", "--tasks", "ContinuousGridWorld-v0", "--algos", "pip", "sac"),
-        *("--steps", "400", "--trap-task", "ContinuousGridWorld-v0", "--trap-steps", "60"),
+        *("--steps", "45", "--trap-task", "ContinuousGridWorld-v0", "--trap-steps", "30"),
+        tiny=True,
     )
     pip, sac = result["throughput"]
     assert (pip["algo"], sac["algo"]) == ("pip", "sac") and pip["config"] == sac["config"] == "zoo_configs"
-    assert pip["steps"] == sac["steps"] == 400 and pip["trained_steps_per_s"] > 0 and sac["trained_steps_per_s"] > 0
+    assert pip["steps"] == sac["steps"] == 45 and pip["trained_steps_per_s"] > 0 and sac["trained_steps_per_s"] > 0
     assert {"planning", "critic", "reward_model", "rest"} <= set(pip["phases_s"])
     ratio = result["ratios_trained_steps_per_s"]["ContinuousGridWorld-v0 pip/sac"]
     assert abs(ratio - pip["trained_steps_per_s"] / sac["trained_steps_per_s"]) < 0.02 * ratio + 0.01
