@@ -34,7 +34,8 @@ from sb3_pip.zoo.samplers import convert_cacla_params, convert_pip_params, sampl
 REPO = Path(__file__).resolve().parents[1]
 GRID, PENDULUM = "ContinuousGridWorld-v0", "SparsePendulum-v0"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
-TIMEOUT = 300
+# a hang guard, not a speed limit: the seven trainings of the module fixture took over 300 s on 2 cores beside other work
+TIMEOUT = 600
 
 TINY_RBF_PENDULUM = "features_extractor_class=RBFFeaturesExtractor, features_extractor_kwargs=dict(n_centers=(3, 3, 5))"
 TINY_PLANNER = "planner_kwargs=dict(n_particles=8, n_iterations=1, plan_length=3, n_neighbors=4)"
