@@ -275,7 +275,9 @@ def test_bundled_configs_are_shipped_and_numeric():
         for hyperparams in config.values():
             for key, value in hyperparams.items():
                 if key not in ("policy", "policy_kwargs", "noise_type", "dynamics_model", "train_freq", "reward_model"):
-                    assert isinstance(value, (int, float)) and not isinstance(value, bool), (algo, key, value)
+                    # dynamics_kwargs is a YAML mapping of numbers (its fit settings), never a string YAML misread
+                    entries = value.values() if key == "dynamics_kwargs" else [value]
+                    assert all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in entries), (algo, key, value)
 
 
 @pytest.mark.parametrize("env_id", [GRID, PENDULUM])
