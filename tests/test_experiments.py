@@ -13,7 +13,7 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 import sb3_pip  # noqa: F401  (registers the environments)
 from sb3_pip.experiments import AlgoConfig, LocalLauncher, RunResult, RunSpec, execute, plan, run
 from sb3_pip.experiments.envs import eval_env_kwargs, max_episode_steps
-from sb3_pip.experiments.evaluation import EVAL_SEED, evaluate, make_eval_env
+from sb3_pip.experiments.evaluation import EVAL_SEED, evaluate, evaluate_episodes, make_eval_env
 from sb3_pip.experiments.hyperparams import make_action_noise, model_kwargs, parse_schedule, read_section
 from sb3_pip.experiments.stats import (
     aggregate,
@@ -160,6 +160,17 @@ def test_evaluation_starts_from_the_same_states_and_counts_successes():
     assert first == (np.mean(successes), np.mean(returns)) and 0 < first[1]
     pendulum = make_eval_env(PENDULUM, seed=0).envs[0]
     assert pendulum.unwrapped.reset_mode == "lower_half"
+
+
+@pytest.mark.parametrize("n_envs", [4, 6])
+def test_evaluation_side_by_side_starts_from_the_same_states(n_envs):
+    one = evaluate_episodes(TowardsTheGoal(), make_eval_env(GRID, seed=3), 6)
+    side_by_side = make_eval_env(GRID, seed=3, n_envs=n_envs)
+    batched = evaluate_episodes(TowardsTheGoal(), side_by_side, 6)
+    assert batched[0] == one[0] and sorted(batched[1]) == sorted(one[1]) and len(set(one[1])) > 1
+    assert evaluate_episodes(TowardsTheGoal(), side_by_side, 6) == batched  # and again at the next evaluation
+    with pytest.raises(ValueError, match="n_envs=0"):
+        make_eval_env(GRID, seed=3, n_envs=0)
 
 
 # --- launcher and runner ------------------------------------------------------------------------------------------------

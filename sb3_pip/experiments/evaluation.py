@@ -1,6 +1,8 @@
 """
 Evaluation during training: deterministic episodes through SB3's ``evaluate_policy``, from the same start states at
-every evaluation point, on each environment's evaluation mode, with the success rate from ``info["is_success"]``.
+every evaluation point, on each environment's evaluation mode, with the success rate from ``info["is_success"]``. The
+episodes of an evaluation run side by side, one environment each, so that PIP plans for all of them in one batched
+step.
 """
 
 from __future__ import annotations
@@ -37,9 +39,9 @@ class SeededStarts(gym.Wrapper):
         self.first_seed = first_seed
         self.next_seed = first_seed
 
-    def rewind(self) -> None:
-        """Start the seeds again from ``first_seed``."""
-        self.next_seed = self.first_seed
+    def rewind(self, offset: int = 0) -> None:
+        """Start the seeds again from ``first_seed + offset``."""
+        self.next_seed = self.first_seed + offset
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         if seed is None:
@@ -47,20 +49,27 @@ class SeededStarts(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def make_eval_env(env_id: str, seed: int) -> VecEnv:
+def make_eval_env(env_id: str, seed: int, n_envs: int = 1) -> VecEnv:
     """
     The evaluation environment of a run: ``env_id`` in its evaluation mode (:data:`~sb3_pip.experiments.envs.EVAL_ENV_KWARGS`)
-    with seeded starts (:data:`EVAL_SEED`), monitored, in a one-environment ``DummyVecEnv``.
+    with seeded starts (:data:`EVAL_SEED`), monitored, ``n_envs`` of them in a ``DummyVecEnv``. Whatever ``n_envs``,
+    :func:`evaluate_episodes` starts the ``i``-th episode of an evaluation from ``reset(seed=EVAL_SEED + 1000 * seed
+    + i)``; with as many environments as episodes each runs one, and a policy that acts on a batch (PIP plans for all
+    environments in one step) acts for all episodes at once.
 
     :param env_id: a registered Gymnasium id
     :param seed: the run's seed
+    :param n_envs: environments side by side (best: the episodes of an evaluation)
     """
     import sparse_envs  # noqa: F401  (registers the environments)
+
+    if n_envs < 1:
+        raise ValueError(f"n_envs={n_envs}: the evaluation needs at least one environment")
 
     def make() -> gym.Env:
         return Monitor(SeededStarts(gym.make(env_id, **eval_env_kwargs(env_id)), EVAL_SEED + 1000 * seed))
 
-    return DummyVecEnv([make])
+    return DummyVecEnv([make] * n_envs)
 
 
 def evaluate(model: Any, eval_env: VecEnv, n_episodes: int) -> tuple[float | None, float]:
@@ -86,7 +95,11 @@ def evaluate_episodes(model: Any, eval_env: VecEnv, n_episodes: int) -> tuple[fl
     :param n_episodes: episodes to run
     :return: the success rate (``None`` if the environment does not report it) and the return of each episode
     """
-    eval_env.env_method("rewind")
+    # evaluate_policy runs (n_episodes + i) // n_envs episodes on env i: its first episode is the one after those of
+    # envs 0 .. i-1, so that the start states are those of episodes 0 .. n_episodes - 1 whatever n_envs
+    counts = [(n_episodes + i) // eval_env.num_envs for i in range(eval_env.num_envs)]
+    for i, offset in enumerate(np.cumsum([0, *counts[:-1]])):
+        eval_env.env_method("rewind", int(offset), indices=i)
     successes: list[bool] = []
 
     def record_success(locals_: dict[str, Any], _globals: dict[str, Any]) -> None:

@@ -59,7 +59,7 @@ def _train_with(spec: RunSpec, make_callback: Any, total_timesteps: int) -> tupl
     from sb3_pip.experiments.evaluation import make_eval_env
 
     env = Monitor(RecordedResets(gym.make(spec.env_id)))
-    callback = make_callback(make_eval_env(spec.env_id, spec.seed))
+    callback = make_callback(make_eval_env(spec.env_id, spec.seed, spec.eval_episodes))
     callback.checkpoint_every = spec.checkpoint_every_steps
     checkpoints = RunCheckpoints(spec.checkpoint_folder, spec.identity())
     model, seconds_before = resume(spec, checkpoints, env, callback)
