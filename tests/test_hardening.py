@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import os
 import pickle
+import re
 import signal
 import socket
 import subprocess
@@ -709,3 +710,54 @@ def test_a_time_limited_episode_is_cut_at_the_budget_in_steps_of_train_freq_only
 def test_spaces_with_no_range_or_no_dimension_are_refused_by_name(model_class, observation_space, action_space, match):
     with pytest.raises(ValueError, match=f"{model_class.__name__} {match}"):
         _small(model_class, _Endless(observation_space, action_space))
+
+
+class _Recording(_Endless):
+    """:class:`_Endless` with actions of four dimensions, two of them a single value each; it keeps what it is sent."""
+
+    def __init__(self):
+        super().__init__(action_space=gym.spaces.Box(np.float32([-1, 0.5, 0, -2]), np.float32([1, 0.5, 0, 2])))
+        self.actions = []
+
+    def step(self, action):
+        self.actions.append(np.asarray(action))
+        return super().step(action)
+
+
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_an_action_dimension_of_zero_width_is_refused_when_built_with_a_wrapper_that_works(model_class):
+    # low == high: actions are scaled to [-1, 1] by the width, so they became NaN at the first step
+    named = re.escape("dimension(s) [1, 2] (low=[0.5, 0.0], high=[0.5, 0.0]) have low == high")
+    with pytest.raises(ValueError, match=named) as refused:
+        _small(model_class, _Recording())
+    message = str(refused.value)
+    assert message.startswith(f"{model_class.__name__} needs action bounds with low < high") and "widen" in message
+    # the wrapper the message suggests leaves those dimensions out and sends the environment their one value
+    env = _Recording()
+    wrapped = eval(message.split("e.g. ")[1].split("; if")[0], {"gymnasium": gym, "np": np, "env": env})
+    model = _small(model_class, wrapped)
+    assert model.action_space == gym.spaces.Box(np.float32([-1, -2]), np.float32([1, 2]))
+    model.learn(30)
+    sent = np.stack(env.actions)
+    assert sent.shape == (30, 4) and (sent[:, 1] == 0.5).all() and (sent[:, 2] == 0.0).all()
+    assert np.isfinite(sent).all() and np.abs(sent[:, 3]).max() > 1.0  # the kept dimensions keep their own range
+    # every dimension of one value: nothing to choose
+    with pytest.raises(ValueError, match=r"low == high.*nothing to choose: widen the bounds"):
+        _small(model_class, _Endless(action_space=gym.spaces.Box(0.0, 0.0, (2,))))
+
+
+@pytest.mark.parametrize("model_class", ALGOS)
+def test_the_policies_refuse_action_bounds_that_are_infinite_or_inverted(model_class):
+    # the algorithms meet SB3's assertion on infinite bounds first; a policy built alone checks them itself
+    policy_class, observation_space = model_class.policy_aliases["MlpPolicy"], gym.spaces.Box(-1.0, 1.0, (2,))
+    name = model_class.__name__
+    infinite = gym.spaces.Box(np.float32([-1.0, -1.0]), np.float32([1.0, np.inf]))
+    named = re.escape("dimension(s) [1] (low=[-1.0], high=[inf]) are not finite")
+    with pytest.raises(ValueError, match=rf"{name} needs finite action bounds.*{named}"):
+        policy_class.check_spaces(observation_space, infinite)
+    inverted = gym.spaces.Box(-1.0, 1.0, (3,))
+    inverted.low[2], inverted.high[2] = 1.0, -1.0  # gymnasium refuses low > high when built, not when changed after
+    with pytest.raises(ValueError, match=rf"{name} needs action bounds with low < high.*\[2\].*have low > high. Swap"):
+        policy_class.check_spaces(observation_space, inverted)
+    with pytest.raises(ValueError, match="low > high"):
+        _small(model_class, _Endless(action_space=inverted))

@@ -8,11 +8,13 @@ import numbers
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import numpy as np
 import torch as th
 from torch import nn
 
 __all__ = [
     "build_with",
+    "check_action_bounds",
     "check_activation",
     "check_bool",
     "check_device",
@@ -175,3 +177,56 @@ def build_with(cls: Any, name: str, *args: Any, **kwargs: Any) -> Any:
         return cls(*args, **kwargs)
     except TypeError as error:
         raise ValueError(f"{name} do not fit {cls.__name__}: {error}. Pass only that class's keyword arguments.") from error
+
+
+def _dimensions(indices: np.ndarray, low: np.ndarray, high: np.ndarray) -> str:
+    """``dimension(s) [1, 3] (low=[0.0, 2.0], high=[0.0, 2.0])``: the dimensions and their bounds, for messages."""
+    return f"dimension(s) {indices.tolist()} (low={low[indices].tolist()}, high={high[indices].tolist()})"
+
+
+def check_action_bounds(action_space: Any, name: str) -> None:
+    """
+    A ``ValueError`` unless every dimension of a ``Box`` action space has finite bounds with ``low < high``: actions
+    are searched within the bounds and scaled to ``[-1, 1]`` by their width (``2 (a - low) / (high - low) - 1``),
+    which must be > 0.
+
+    :param action_space: the 1-D ``gymnasium.spaces.Box`` of actions
+    :param name: who needs the bounds, as the error message names it (``"PIP"``)
+    :raises ValueError: naming the dimensions at fault, their bounds and the fix
+    """
+    low = np.asarray(action_space.low, dtype=np.float64).reshape(-1)
+    high = np.asarray(action_space.high, dtype=np.float64).reshape(-1)
+    infinite = np.flatnonzero(~(np.isfinite(low) & np.isfinite(high)))
+    if infinite.size:
+        raise ValueError(
+            f"{name} needs finite action bounds, got {action_space}: {_dimensions(infinite, low, high)} are not finite. "
+            "Declare the range of actions the environment accepts as its action_space's low and high (actions are "
+            "searched and scaled within them)."
+        )
+    inverted = np.flatnonzero(low > high)
+    if inverted.size:
+        raise ValueError(
+            f"{name} needs action bounds with low < high, got {action_space}: {_dimensions(inverted, low, high)} have "
+            "low > high. Swap the bounds of those dimensions in the environment's action_space."
+        )
+    constant = np.flatnonzero(low == high)
+    if constant.size:
+        kept = np.flatnonzero(low < high)
+        fixed = low[constant].tolist()
+        positions = (constant - np.arange(constant.size)).tolist()  # where np.insert puts them back into a kept action
+        wrapper = (
+            f"gymnasium.wrappers.TransformAction(env, lambda a: np.insert(a, {positions}, {fixed}), "
+            f"gymnasium.spaces.Box(np.float32({low[kept].tolist()}), np.float32({high[kept].tolist()})))"
+        )
+        problem = (
+            f"{name} needs action bounds with low < high in every dimension, got {action_space}: "
+            f"{_dimensions(constant, low, high)} have low == high, a single value: a width of zero, which actions "
+            "cannot be scaled to [-1, 1] by."
+        )
+        if not kept.size:
+            raise ValueError(f"{problem} Every action is the same, so there is nothing to choose: widen the bounds.")
+        raise ValueError(
+            f"{problem} If the environment accepts only that value there, remove those dimensions with a wrapper that "
+            f"takes the other dimensions and inserts the constants, e.g. {wrapper}; if it accepts other values, widen "
+            "the bounds of those dimensions to them."
+        )

@@ -16,7 +16,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, ReplayBufferSample
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_pip.common.checks import check_activation, check_kwargs, non_finite_rows
+from sb3_pip.common.checks import check_action_bounds, check_activation, check_kwargs, non_finite_rows
 from sb3_pip.common.flatten import flatten_dict_observation
 from sb3_pip.common.images import image_observation_error, is_image_space
 from sb3_pip.utils.files import write_atomically
@@ -220,7 +220,8 @@ class ValueCriticPolicy(BasePolicy):
     @classmethod
     def check_spaces(cls, observation_space: spaces.Space, action_space: spaces.Space) -> None:
         """A ``ValueError`` unless both spaces are 1-D ``Box`` spaces, saying why and what to do (``space_reasons``;
-        for an image, :func:`~sb3_pip.common.images.image_observation_error`)."""
+        for an image, :func:`~sb3_pip.common.images.image_observation_error`), and unless the action space has finite
+        bounds with ``low < high`` in every dimension (:func:`~sb3_pip.common.checks.check_action_bounds`)."""
         name, action_reason, observation_reason = cls.space_reasons
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise ValueError(f"{name} needs a 1-D Box action space, got {action_space}: {action_reason}.")
@@ -234,6 +235,7 @@ class ValueCriticPolicy(BasePolicy):
         for kind, space in (("action", action_space), ("observation", observation_space)):
             if space.shape[0] == 0:
                 raise ValueError(f"{name} needs at least one {kind} dimension, got {space}: the {kind} space is empty.")
+        check_action_bounds(action_space, name)  # finite, low < high: actions are scaled by the width
 
     def obs_to_tensor(self, observation: np.ndarray | dict[str, np.ndarray]) -> tuple[PyTorchObs, bool]:
         """SB3's ``obs_to_tensor``; a ``Dict`` observation (one, or a VecEnv's batch) of the space the algorithm
