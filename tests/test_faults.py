@@ -27,9 +27,10 @@ import optuna
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from sb3_pip import PIP
 from sb3_pip.experiments import zoo_runs
 from sb3_pip.experiments.specs import AlgoConfig, RunSpec
-from sb3_pip.utils.files import remove_stale_temp_files, write_atomically
+from sb3_pip.utils.files import remove_stale_temp_files, temp_path, write_atomically
 from sb3_pip.utils.processes import FolderLock, FolderLocked, pid_alive, terminate_on_signals
 from sb3_pip.zoo.exp_manager import checkpoint_files
 
@@ -212,6 +213,22 @@ def test_a_full_disk_while_saving_keeps_the_previous_file(tmp_path):
 
     with pytest.raises(OSError, match="No space left"):
         write_atomically(path, write_until_the_disk_is_full, mode="wb")
+    assert path.read_bytes() == b"previous"
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary file left behind
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full, a device every write to fails as on a full disk")
+@pytest.mark.parametrize("what", ["model", "policy", "dynamics model"])
+def test_a_full_disk_while_saving_a_model_its_policy_or_its_dynamics_model_names_the_file(what, tmp_path):
+    model = PIP("MlpPolicy", GRID, learning_starts=100, policy_kwargs=dict(net_arch=[8]))
+    save = {"model": model.save, "policy": model.policy.save, "dynamics model": model.save_dynamics}[what]
+    path = tmp_path / "saved.zip"
+    path.write_bytes(b"previous")
+    temp_path(path).symlink_to("/dev/full")  # the file the save writes before renaming it: as if the disk were full
+    # the OS's error, naming the file (torch's own file writer says RuntimeError "[enforce fail at inline_container.cc]")
+    with pytest.raises(OSError, match=f"Cannot save the {what} to {str(path)!r}: No space left on device") as raised:
+        save(path)
+    assert raised.value.errno == errno.ENOSPC
     assert path.read_bytes() == b"previous"
     assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary file left behind
 

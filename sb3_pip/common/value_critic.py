@@ -268,9 +268,12 @@ class ValueCriticPolicy(BasePolicy):
 
     def save(self, path: str | os.PathLike) -> None:  # type: ignore[override]
         """SB3's ``BasePolicy.save``, written whole or not at all: through a temporary file renamed over ``path``
-        (:func:`~sb3_pip.utils.files.write_atomically`), so a kill during the save leaves the previous file."""
-        base_save = super().save
-        write_atomically(path, base_save, what="the policy")
+        (:func:`~sb3_pip.utils.files.write_atomically`), so a kill during the save leaves the previous file.
+
+        :raises OSError: where the file cannot be written (a full disk: ``ENOSPC``), naming it
+        """
+        base_save = super().save  # torch.save, given the open file: a failed write is the OS's OSError
+        write_atomically(path, base_save, what="the policy", mode="wb")
 
     #: constructor arguments a policy file does not keep: SB3's ``BasePolicy`` saves the spaces and
     #: ``normalize_images`` itself, and ``squash_output`` is set by the subclass, not passed to it

@@ -117,7 +117,10 @@ def write_atomically(
     A file-like ``path`` is passed to ``write`` as it is (the caller owns it). A path: ``write`` gets the path of a
     temporary file in the target's folder (created, with missing parent folders, as SB3's saves do), which is then
     flushed to disk and renamed over the target, and the folder flushed; on an error the temporary file is removed.
-    With a ``mode``, ``write`` gets the temporary file opened in it instead of its path.
+    With a ``mode``, ``write`` gets the temporary file opened in it instead of its path: ``torch.save`` is given the
+    file so (``mode="wb"``), for its own file writer reports a failed write (a full disk) as a ``RuntimeError``
+    (``[enforce fail at inline_container.cc]``) without the path or the reason, where a Python file raises the OS's
+    ``OSError``, which this function names the target in.
 
     :param path: the target (see :func:`save_path`) or a file-like object
     :param write: writes the content to the path (a ``str``) or file-like object it is given

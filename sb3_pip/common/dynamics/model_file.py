@@ -144,10 +144,11 @@ def write_dynamics_file(
     :param kwargs: its constructor arguments
     :param state_dict: its weights and buffers
     :raises ValueError: for a constructor argument that is not plain data, a space or a listed activation
+    :raises OSError: where the file cannot be written (a full disk: ``ENOSPC``), naming it
     """
     data = {"format": FILE_FORMAT, "version": FILE_VERSION, "kind": kind, "kwargs": encode_kwargs(kwargs)}
     data["state_dict"] = dict(state_dict)
-    write_atomically(path, lambda target: th.save(data, target), what="the dynamics model")
+    write_atomically(path, lambda file: th.save(data, file), what="the dynamics model", mode="wb")
 
 
 def _not_a_dynamics_file(path: Any, reason: str) -> ValueError:
