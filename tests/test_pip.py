@@ -1,6 +1,7 @@
 """PIP in the style of SB3's own tests: run, save/load, predict, determinism, errors, logging."""
 
 import os
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -209,6 +210,51 @@ def test_dynamics_from_file(tmp_path):
     os.remove(path)
     reused.save(tmp_path / "reused.zip")
     PIP.load(tmp_path / "reused.zip")  # the file is not needed any more
+
+
+def unfitted_warnings(call) -> list[str]:
+    """The warnings that ``call()`` gives about planning through a dynamics model not fitted yet."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        call()
+    return [str(w.message) for w in caught if issubclass(w.category, UserWarning) and "not been fitted" in str(w.message)]
+
+
+def test_predict_warns_once_where_it_plans_through_a_dynamics_model_not_fitted_yet(tmp_path):
+    obs, _ = gym.make(GRID).reset(seed=0)
+    model = small_pip(learning_starts=500)
+    assert unfitted_warnings(lambda: model.learn(100)) == []  # random steps only: learn() plans after the first fit
+    assert not model.world_model.dynamics.is_fitted
+    [message] = unfitted_warnings(lambda: model.predict(obs))
+    assert message.startswith("PIP plans through its dynamics model (LearnedDynamics), which has not been fitted yet")
+    for fix in ("once learning_starts random steps are collected", "pretrain_dynamics()", "dynamics_model='path/to"):
+        assert fix in message
+    assert unfitted_warnings(lambda: [model.predict(obs, deterministic=True) for _ in range(2)]) == []  # once
+    # saved unfitted, loaded unfitted: the new policy warns too
+    model.save(tmp_path / "unfitted.zip")
+    loaded = PIP.load(tmp_path / "unfitted.zip")
+    assert not loaded.world_model.dynamics.is_fitted and len(unfitted_warnings(lambda: loaded.predict(obs))) == 1
+    # fitted on the transitions collected so far: planned through without a warning
+    pretrained = small_pip(learning_starts=500)
+    pretrained.learn(100)
+    pretrained.pretrain_dynamics()
+    assert unfitted_warnings(lambda: pretrained.predict(obs)) == []
+
+
+def test_no_unfitted_warning_with_a_given_model_a_model_file_or_after_training(tmp_path):
+    obs, _ = gym.make(GRID).reset(seed=0)
+    for given in ("perfect", LinearModel()):  # not trainable: planned through as given
+        model = small_pip(dynamics_model=given, learning_starts=0)
+        assert unfitted_warnings(lambda model=model: model.predict(obs)) == []
+    trained = small_pip(learning_starts=50)
+    assert unfitted_warnings(lambda: trained.learn(80)) == []  # plans from step 50, after the first fit
+    assert trained.world_model.dynamics.is_fitted and unfitted_warnings(lambda: trained.predict(obs)) == []
+    trained.save(tmp_path / "trained.zip")
+    trained.save_dynamics(tmp_path / "dynamics.pt")
+    loaded = PIP.load(tmp_path / "trained.zip")
+    assert loaded.world_model.dynamics.is_fitted and unfitted_warnings(lambda: loaded.predict(obs)) == []
+    reused = small_pip(dynamics_model=str(tmp_path / "dynamics.pt"), learning_starts=0)
+    assert reused.world_model.dynamics.is_fitted and unfitted_warnings(lambda: reused.predict(obs)) == []
 
 
 def test_perfect_model_walks_into_goal_from_every_corner():

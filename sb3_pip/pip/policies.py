@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -149,6 +150,8 @@ class PIPPolicy(ValueCriticPolicy):
         self.last_plan: PlanResult | None = None
         #: ``(B,)`` disagreement of the ensemble's members along the last best plans (``None`` without an ensemble)
         self.last_disagreement: th.Tensor | None = None
+        #: whether :meth:`predict` has warned that it plans through a dynamics model not fitted yet (once per policy)
+        self.warned_unfitted = False
         self._build(lr_schedule)
         if world_model is not None:
             self.set_world_model(world_model)
@@ -378,7 +381,12 @@ class PIPPolicy(ValueCriticPolicy):
         state, per row: the previous plan, shifted by one step, seeds the next search, and rows where
         ``episode_start`` is true start afresh. ``deterministic=False`` (training) always plans with the exploring
         planner's memory.
+
+        A trainable dynamics model that has not been fitted yet (``learn()`` fits it once ``learning_starts`` random
+        steps are collected, and plans only after that) is planned through as it is, with a ``UserWarning`` the first
+        time (once per policy) that says so and how to fit it.
         """
+        self._warn_if_unfitted()
         # A new episode makes the warm-start memory of that env meaningless: forget it.
         if episode_start is not None:
             planner = self.eval_planner if deterministic else self.planner
@@ -395,6 +403,23 @@ class PIPPolicy(ValueCriticPolicy):
             actions.cpu().numpy().reshape((-1, *self.action_space.shape)), self.action_space.low, self.action_space.high
         )
         return (actions_np if vectorized_env else actions_np.squeeze(axis=0)), state
+
+    def _warn_if_unfitted(self) -> None:
+        """A ``UserWarning``, the first time only, where the plans go through a trainable dynamics model that has not
+        been fitted yet: its predictions are those of its initial random weights."""
+        if self.warned_unfitted or self.world_model is None or self.world_model.dynamics.is_fitted:
+            return
+        self.warned_unfitted = True
+        warnings.warn(
+            f"PIP plans through its dynamics model ({type(self.dynamics).__name__}), which has not been fitted yet: "
+            "its predictions come from its initial random weights, so the plans follow no real dynamics. learn() fits "
+            "it once learning_starts random steps are collected, and plans only after that. To plan through a "
+            "fitted model, train past learning_starts (model.learn(total_timesteps) with total_timesteps > "
+            "learning_starts), call model.pretrain_dynamics() once the replay buffer holds transitions, or load a "
+            "fitted one (PIP.load of a trained model, or PIP(..., dynamics_model='path/to/dynamics.pt')).",
+            UserWarning,
+            stacklevel=3,
+        )
 
     def record_planning(self, logger: Logger, elapsed: float, n_envs: int) -> None:
         """Record the last plans (``planner/best_value``, ``mean_value``, an ensemble's ``disagreement``) and their
