@@ -422,6 +422,20 @@ def test_enjoy(zoo_logs, zoo_outputs):
 
 
 @pytest.mark.slow
+def test_train_with_vec_normalize_saves_the_normaliser_and_enjoy_uses_it(tmp_path):
+    # rl-zoo's usual switch: PIP inverts the normaliser, so its model, critic and planner see the grid's own box
+    sb3_pip(
+        "train", "--algo", "pip", "--env", GRID, "-n", "300", "--hyperparams", "normalize:True", "-f", "logs", cwd=tmp_path
+    )
+    run = tmp_path / "logs" / "pip" / f"{GRID}_1"
+    assert (run / GRID / "vecnormalize.pkl").is_file()
+    model = PIP.load(run / f"{GRID}.zip")
+    assert model.policy.obs_unnormalizer.active  # saved with the statistics it was trained under
+    out = sb3_pip("enjoy", "--algo", "pip", "--env", GRID, "--no-render", "-n", "30", "--deterministic", cwd=tmp_path)
+    assert "Loading running average" in out and "Mean reward" in out
+
+
+@pytest.mark.slow
 def test_benchmark(zoo_logs, zoo_outputs):
     out = output_of(zoo_outputs, "benchmark")
     assert "Error during evaluation" not in out

@@ -250,7 +250,7 @@ class CACLA(ValueCriticAlgorithm):
         actor_steps = 0
         for _ in range(gradient_steps):
             self._n_updates += 1
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            replay_data = self._sample_replay(batch_size)
 
             # TD errors with the critic before its update (the paper's order), then the critic's TD(0) step
             with self.phase_clock.phase("critic"):

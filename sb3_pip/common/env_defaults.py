@@ -6,6 +6,7 @@ from typing import Any
 
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_pip.common.coordinates import env_hint
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor
 
 __all__ = ["RBF_KEYS", "default_features_kwargs", "env_attr"]
@@ -33,7 +34,8 @@ def default_features_kwargs(
 
     - the paper's RBF grid when the user asks for it (``features_extractor_kwargs`` with ``n_centers``, ``low``,
       ``high`` or ``max_features``) or the environment declares one (its ``rbf_n_centers`` attribute: the paper's sizes
-      for the sparse environments, which then fill in ``n_centers``);
+      for the sparse environments, which then fill in ``n_centers``; not through a wrapper that changes the
+      observations, :func:`~sb3_pip.common.coordinates.env_hint`);
     - otherwise ``default_class``: standardised observations
       (:class:`~sb3_pip.common.features.NormalizedFeaturesExtractor`), which suit any 1-D ``Box``, bounded or not.
 
@@ -47,7 +49,10 @@ def default_features_kwargs(
     """
     features_kwargs = dict(policy_kwargs.get("features_extractor_kwargs") or {})
     features_class = policy_kwargs.get("features_extractor_class")
-    n_centers = None if "n_centers" in features_kwargs else env_attr(env, "rbf_n_centers")
+    n_centers = None
+    if "n_centers" not in features_kwargs:
+        hint = "the RBF grid's centres per dimension: features_extractor_kwargs=dict(n_centers=...)"
+        n_centers = env_hint(env, "rbf_n_centers", hint)
     if features_class is None:
         wants_rbf = n_centers is not None or any(key in features_kwargs for key in RBF_KEYS)
         features_class = RBFFeaturesExtractor if wants_rbf else default_class

@@ -4,20 +4,25 @@ critic.
 
 Its parts live by role beside it: the arguments and their checks (:mod:`~sb3_pip.common.critic_arguments`), the
 environment's defaults (:mod:`~sb3_pip.common.env_defaults`), the files (:mod:`~sb3_pip.common.model_files`), the
-rollout budget (:mod:`~sb3_pip.common.rollout_budget`) and the non-finite guard (:mod:`~sb3_pip.common.finite_guard`).
+rollout budget (:mod:`~sb3_pip.common.rollout_budget`), the non-finite guard (:mod:`~sb3_pip.common.finite_guard`) and
+the coordinates under wrappers (:mod:`~sb3_pip.common.coordinates`).
 
 It overrides these documented methods of SB3's ``OffPolicyAlgorithm`` (and calls SB3's in each): ``_wrap_env`` (the
 non-finite guard and flat observations), ``get_env`` (without the guard), ``_convert_train_freq`` (episodes with
 several envs), ``_setup_learn`` (``learn()``'s budget), ``collect_rollouts`` (the budget, with an episode-based
-``train_freq``), ``_sample_action`` (random actions from a non-finite observation), ``_store_transition`` (episode ends,
-the standardised features' statistics, leaving a non-finite step out), ``dump_logs`` (``rollout/non_finite_skipped``),
-``learn`` and ``predict`` (torch threads), and, through :class:`~sb3_pip.common.model_files.ModelFiles`, the file
-methods.
+``train_freq``), ``_sample_action`` (random actions from a non-finite observation; the normaliser's statistics),
+``_store_transition`` (episode ends, the standardised features' statistics, leaving a non-finite step out),
+``dump_logs`` (``rollout/non_finite_skipped``), ``learn`` and ``predict`` (torch threads), ``set_env`` and ``save``
+(the statistics of a ``VecNormalize``, which the policy inverts), and, through
+:class:`~sb3_pip.common.model_files.ModelFiles`, the file methods.
 """
 
 from __future__ import annotations
 
+import io
+import os
 import warnings
+from collections.abc import Iterable
 from typing import Any, TypeVar
 
 import numpy as np
@@ -27,12 +32,20 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    ReplayBufferSamples,
+    RolloutReturn,
+    Schedule,
+    TrainFreq,
+)
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_wrapper
 from torch import nn
 
 from sb3_pip.common.checks import check_device, check_int_arg
+from sb3_pip.common.coordinates import RewardsOnly, check_normalizer_position
 from sb3_pip.common.critic_arguments import check_critic_arguments, convert_episode_train_freq, split_policy_and_env
 from sb3_pip.common.env_defaults import default_features_kwargs
 from sb3_pip.common.env_defaults import env_attr as env_attr  # re-exported: its home before the split
@@ -202,9 +215,40 @@ class ValueCriticAlgorithm(ModelFiles):
 
     def _setup_model(self) -> None:
         """SB3's set-up; the policy learns the ``Dict`` space observations are flattened from, to take them in
-        ``predict``."""
+        ``predict``, and the statistics of a ``VecNormalize`` to invert (:mod:`~sb3_pip.common.coordinates`)."""
+        check_normalizer_position(self.env, type(self).__name__)
         super()._setup_model()
         self.policy.dict_observation_space = self.dict_observation_space  # type: ignore[union-attr]
+        self._sync_coordinates()
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's; the policy then inverts the new environment's ``VecNormalize`` (if any)."""
+        super().set_env(env, force_reset)
+        check_normalizer_position(self.env, type(self).__name__)
+        self._sync_coordinates()
+
+    def _sync_coordinates(self) -> None:
+        """The policy maps observations back through the statistics of the environment's ``VecNormalize`` (the
+        identity without one); without an environment it keeps those it was saved with."""
+        if self.env is not None and getattr(self, "policy", None) is not None:
+            self.policy.obs_unnormalizer.sync(self._vec_normalize_env)  # type: ignore[union-attr]
+
+    def save(
+        self,
+        path: str | os.PathLike | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """The model's file (:meth:`~sb3_pip.common.model_files.ModelFiles.save`), with the statistics of the
+        environment's ``VecNormalize`` as they are now (those a ``VecNormalize.save`` beside it writes)."""
+        self._sync_coordinates()
+        super().save(path, exclude, include)
+
+    def _sample_replay(self, batch_size: int) -> ReplayBufferSamples:
+        """A minibatch of the replay buffer in the environment's own coordinates: the observations as stored (SB3 stores
+        the environment's own), the rewards normalised where a ``VecNormalize`` normalises them."""
+        normalizer = self._vec_normalize_env
+        return self.replay_buffer.sample(batch_size, env=None if normalizer is None else RewardsOnly(normalizer))  # type: ignore[union-attr,arg-type]
 
     def _convert_train_freq(self) -> None:
         """SB3 trains per episode only with one env: see
@@ -258,6 +302,7 @@ class ValueCriticAlgorithm(ModelFiles):
         """SB3's; an env whose last observation was non-finite (with ``skip_non_finite``, its step was left out) acts
         at random: the policy refuses to act on it, and the transition it starts is left out of the buffer as well.
         (SB3's ``_sample_action`` acts on ``_last_obs``; that env's row is zero while it runs.)"""
+        self._sync_coordinates()  # a VecNormalize's statistics move with every step
         last_obs = self._last_obs
         stuck = None
         if self.skip_non_finite and isinstance(last_obs, np.ndarray) and self.num_timesteps >= learning_starts:
@@ -296,8 +341,9 @@ class ValueCriticAlgorithm(ModelFiles):
             with taken_back(replay_buffer):
                 super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
             return
-        # standardised observations learn their statistics from every observation collected
-        update_normalizers(self.policy, new_obs)  # type: ignore[arg-type]
+        # standardised observations learn their statistics from every observation collected, the environment's own
+        own_obs = new_obs if self._vec_normalize_env is None else self._vec_normalize_env.get_original_obs()
+        update_normalizers(self.policy, own_obs)  # type: ignore[arg-type]
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def _on_episodes_end(self, dones: np.ndarray) -> None:
@@ -381,6 +427,17 @@ class ValueCriticAlgorithm(ModelFiles):
                 progress_bar=progress_bar,
             )
 
-    #: SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after); a model trained
-    #: on ``Dict`` observations takes them as that environment gives them (see ``ValueCriticPolicy.obs_to_tensor``)
-    predict = with_torch_threads(OffPolicyAlgorithm.predict)
+    @with_torch_threads
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after). A model
+        trained on ``Dict`` observations takes them as that environment gives them (see
+        ``ValueCriticPolicy.obs_to_tensor``); observations normalised by the environment's ``VecNormalize`` are mapped
+        back through its current statistics (without an environment, through those the model was saved with)."""
+        self._sync_coordinates()
+        return super().predict(observation, state, episode_start, deterministic)

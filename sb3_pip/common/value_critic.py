@@ -17,6 +17,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_pip.common.checks import check_action_bounds, check_activation, check_kwargs, non_finite_rows
+from sb3_pip.common.coordinates import ObservationUnnormalizer
 from sb3_pip.common.flatten import flatten_dict_observation
 from sb3_pip.common.images import image_observation_error, is_image_space
 from sb3_pip.utils.files import write_atomically
@@ -216,6 +217,9 @@ class ValueCriticPolicy(BasePolicy):
         self.activation_fn = activation_fn
         #: the ``Dict`` observation space the algorithm flattens observations from (``None``: a ``Box`` env)
         self.dict_observation_space: spaces.Dict | None = None
+        #: maps observations normalised by a ``VecNormalize`` back to the environment's own (the identity without one;
+        #: synced by the algorithm), so that the critic, the world model and the planner work in those
+        self.obs_unnormalizer = ObservationUnnormalizer(int(observation_space.shape[0]))
 
     @classmethod
     def check_spaces(cls, observation_space: spaces.Space, action_space: spaces.Space) -> None:
@@ -238,12 +242,14 @@ class ValueCriticPolicy(BasePolicy):
         check_action_bounds(action_space, name)  # finite, low < high: actions are scaled by the width
 
     def obs_to_tensor(self, observation: np.ndarray | dict[str, np.ndarray]) -> tuple[PyTorchObs, bool]:
-        """SB3's ``obs_to_tensor``; a ``Dict`` observation (one, or a VecEnv's batch) of the space the algorithm
-        flattened in training (``dict_observation_space``, set by it) is flattened the same way first
-        (:func:`~sb3_pip.common.flatten.flatten_dict_observation`)."""
+        """SB3's ``obs_to_tensor``, in the environment's own coordinates: a ``Dict`` observation (one, or a VecEnv's
+        batch) of the space the algorithm flattened in training (``dict_observation_space``, set by it) is flattened
+        the same way first (:func:`~sb3_pip.common.flatten.flatten_dict_observation`), and an observation normalised
+        by a ``VecNormalize`` is mapped back through its statistics (:attr:`obs_unnormalizer`)."""
         if isinstance(observation, dict) and self.dict_observation_space is not None:
             observation = flatten_dict_observation(self.dict_observation_space, observation)
-        return super().obs_to_tensor(observation)
+        obs, vectorized = super().obs_to_tensor(observation)
+        return self.obs_unnormalizer(obs), vectorized  # type: ignore[arg-type]
 
     def check_finite_observations(self, obs: th.Tensor, why: str) -> None:
         """A ``ValueError`` naming the rows of a batch of observations ``(n, obs_dim)`` that hold a NaN or infinite

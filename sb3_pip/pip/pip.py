@@ -17,6 +17,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from torch import nn
 
 from sb3_pip.common.checks import check_bool, check_kwargs, check_real
+from sb3_pip.common.coordinates import check_perfect_model_coordinates, env_hint
 from sb3_pip.common.dynamics import DYNAMICS_CHOICES, LEARNED_DYNAMICS, DeltaDynamics, FitSchedule, make_dynamics
 from sb3_pip.common.off_policy import ValueCriticAlgorithm, env_attr
 from sb3_pip.common.value_critic import td0_critic_step
@@ -222,6 +223,8 @@ class PIP(ValueCriticAlgorithm):
         """The dynamics model (:func:`~sb3_pip.common.dynamics.make_dynamics`); a model file's kind and arguments
         become ``dynamics_model`` and ``dynamics_kwargs`` (its weights now travel in the policy)."""
         env = self.env
+        if self.dynamics_model == "perfect":
+            check_perfect_model_coordinates(env)  # the env's transition maps its own observations and actions
         if env is None and self.dynamics_model == "perfect" and self._env_id is not None:  # load() without env=
             env = gym.make(self._env_id)
         model = make_dynamics(self.dynamics_model, self.observation_space, self.action_space, model_kwargs, env)
@@ -253,7 +256,8 @@ class PIP(ValueCriticAlgorithm):
         self._default_features_kwargs()
         if self._dynamics_is_learned() and "angle_pairs" not in model_kwargs:
             # the environment's angle-like observation pairs stay on their circle (stored, so saved)
-            pairs = env_attr(self.env, "observation_angle_pairs")
+            hint = "pairs of (cos, sin) observation indices kept on the unit circle: dynamics_kwargs=dict(angle_pairs=...)"
+            pairs = env_hint(self.env, "observation_angle_pairs", hint)
             if pairs is not None:
                 model_kwargs["angle_pairs"] = self.dynamics_kwargs["angle_pairs"] = tuple((int(c), int(s)) for c, s in pairs)
         self.set_random_seed(self.seed)  # the dynamics model's weights, then the critic's (SB3 seeds again)
@@ -305,7 +309,7 @@ class PIP(ValueCriticAlgorithm):
         losses, batches, clock = [], [], self.phase_clock
         for _ in range(gradient_steps):
             self._n_updates += 1
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            replay_data = self._sample_replay(batch_size)
             batches.append(replay_data)
             # The minibatch as the world model shapes it: the intrinsic reward of its novelty part, when there is one
             critic_data = world_model.shape_batch(replay_data, clock)

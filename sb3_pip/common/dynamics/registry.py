@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from torch import nn
@@ -100,10 +101,31 @@ def make_dynamics(
             "those names, a path written by PIP.save_dynamics(), or a torch.nn.Module."
         )
     model = load_dynamics(dynamics_model, device="cpu")
-    if model.observation_space.shape != observation_space.shape or model.action_space.shape != action_space.shape:
-        raise ValueError(
-            f"The dynamics model in {dynamics_model!r} is for observations {model.observation_space.shape} and "
-            f"actions {model.action_space.shape}, not {observation_space.shape} and {action_space.shape}: pass a "
-            "matching file."
-        )
+    for kind, own, given in (
+        ("observation", model.observation_space, observation_space),
+        ("action", model.action_space, action_space),
+    ):
+        if not same_box(own, given):
+            raise ValueError(
+                f"The dynamics model in {dynamics_model!r} was fitted for the {kind} space {describe_box(own)}, but this "
+                f"environment's {kind} space is {describe_box(given)}: a learned model predicts in the coordinates it "
+                "was fitted in (and keeps its predictions inside its own bounds), so it does not carry over. Fit a "
+                "model on this environment, or pass the file of one fitted on the same spaces (and wrappers)."
+            )
     return model
+
+
+def same_box(a: spaces.Box, b: spaces.Box) -> bool:
+    """Whether two ``Box`` spaces have the same shape and bounds (infinite bounds equal where both are infinite)."""
+    if a.shape != b.shape:
+        return False
+    return bool(
+        np.array_equal(np.asarray(a.low, np.float64), np.asarray(b.low, np.float64))
+        and np.array_equal(np.asarray(a.high, np.float64), np.asarray(b.high, np.float64))
+    )
+
+
+def describe_box(space: spaces.Box) -> str:
+    """A ``Box`` with its shape and bounds, shortened when they are long."""
+    with np.printoptions(precision=4, threshold=8):
+        return f"Box(low={np.asarray(space.low)}, high={np.asarray(space.high)}, shape={space.shape})"
