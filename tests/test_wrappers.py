@@ -294,3 +294,15 @@ def test_pip_learns_the_grid_world_under_vec_normalize_as_without_it():
         returns[name], _ = evaluate_policy(model, evaluation, n_eval_episodes=10)
     assert returns["plain"] > 5.0, returns  # the grid pays 0 a step away from the goal
     assert abs(returns["normalized"] - returns["plain"]) <= 0.1 * abs(returns["plain"]), returns
+
+
+def test_a_dynamics_file_is_refused_where_the_bounds_differ(tmp_path):
+    source = pip(grid_venv()).learn(80)  # fitted on the grid's box [0, 1]^2
+    source.save_dynamics(tmp_path / "grid.pt")
+    other_box = grid_venv(lambda e: RescaleObservation(e, -1.0, 1.0))  # same shape, box [-1, 1]^2
+    with pytest.raises(
+        ValueError, match=r"observation space Box\(low=\[0. 0.\].*this environment's observation space is Box\(low=\[-1. -1.\]"
+    ):
+        PIP("MlpPolicy", other_box, dynamics_model=str(tmp_path / "grid.pt"), learning_starts=0, policy_kwargs=SMALL)
+    reused = PIP("MlpPolicy", grid_venv(), dynamics_model=str(tmp_path / "grid.pt"), learning_starts=0, policy_kwargs=SMALL)
+    assert reused.policy.dynamics.observation_space == source.policy.dynamics.observation_space
