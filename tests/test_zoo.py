@@ -268,10 +268,14 @@ def test_bundled_configs_are_shipped_and_numeric():
         assert config_path(algo) == REPO / "zoo_configs" / f"{algo}.yml"  # editable install: the repository's files
         config = yaml.safe_load(config_path(algo).read_text())
         assert set(config) == (
-            {GRID, PENDULUM, "MountainCarContinuous-v0", "DMCPendulumSwingup-v0", "DMCCartpoleSwingupSparse-v0"}
+            {GRID, PENDULUM, "MountainCarContinuous-v0", "DMCPendulumSwingup-v0", "DMCCartpoleSwingupSparse-v0", "default"}
             if algo == "pip"
+            else {GRID, PENDULUM, "default"}
+            if algo == "cacla"
             else {GRID, PENDULUM}
         )
+        if "default" in config:  # any other environment gets the library's defaults
+            assert config["default"] == {"n_timesteps": 10_000, "policy": "MlpPolicy"}
         for hyperparams in config.values():
             for key, value in hyperparams.items():
                 if key not in ("policy", "policy_kwargs", "noise_type", "dynamics_model", "train_freq", "reward_model"):
@@ -319,7 +323,7 @@ _SB3_ATTRIBUTES = (
 )
 
 
-@pytest.mark.parametrize("env_id", sorted(yaml.safe_load(config_path("pip").read_text())))
+@pytest.mark.parametrize("env_id", sorted(set(yaml.safe_load(config_path("pip").read_text())) - {"default"}))
 def test_each_pip_yml_section_builds_the_model_it_describes(env_id, tmp_path):
     """``--algo pip --env ENV`` gets a model with its section's settings: the bridge's ExperimentManager builds it
     from pip.yml as ``sb3-pip train`` does (a setting PIP does not take fails here), and each setting reaches it."""
@@ -433,6 +437,18 @@ def test_train_with_vec_normalize_saves_the_normaliser_and_enjoy_uses_it(tmp_pat
     assert model.policy.obs_unnormalizer.active  # saved with the statistics it was trained under
     out = sb3_pip("enjoy", "--algo", "pip", "--env", GRID, "--no-render", "-n", "30", "--deterministic", cwd=tmp_path)
     assert "Loading running average" in out and "Mean reward" in out
+
+
+@pytest.mark.slow
+def test_train_and_enjoy_on_dict_observations_with_the_default_section(tmp_path):
+    # a DeepMind Control id through shimmy: Dict observations, and no section of its own in pip.yml
+    pytest.importorskip("shimmy")
+    pytest.importorskip("dm_control")
+    env_id = "dm_control/ball_in_cup-catch-v0"
+    common = ("--algo", "pip", "--env", env_id, "--gym-packages", "shimmy")
+    out = sb3_pip("train", *common, "-n", "300", "--hyperparams", "learning_starts:200", "-f", "logs", cwd=tmp_path)
+    assert "Using 'default' hyperparameters" in out
+    sb3_pip("enjoy", *common, "--no-render", "-n", "30", "--deterministic", cwd=tmp_path)  # acts on Dict observations
 
 
 @pytest.mark.slow

@@ -37,3 +37,9 @@ SparsePendulum-v0:
   gradient_steps: 1  # not in Table I: CACLA's default
   tau: 1.0  # not in Table I (CACLA's default): the critic bootstraps from itself, as PIP's does
   learning_starts: 100  # not in Table I: CACLA's default
+
+# Every other environment: the library's defaults, for the budget of learn() without an argument (rl-zoo reads this
+# section for an id the file has no section for; -n sets another budget)
+default:
+  n_timesteps: 10000
+  policy: MlpPolicy

@@ -82,3 +82,9 @@ DMCCartpoleSwingupSparse-v0:
   # bootstrap, 3-step returns three times as fast, so the value of the swings that lead up grows before the noise of
   # the critic drowns it (docs/task_suite.md)
   n_steps: 3
+
+# Every other environment: the library's defaults, for the budget of learn() without an argument (rl-zoo reads this
+# section for an id the file has no section for; -n sets another budget)
+default:
+  n_timesteps: 10000
+  policy: MlpPolicy
