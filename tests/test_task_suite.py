@@ -391,7 +391,10 @@ def test_the_committed_dmc_records_read_in_simulator_steps(suite):
     simulator steps, their evaluations at 50,000 and 100,000 agent steps."""
     folder = SCRIPT.parents[1] / "docs" / "data" / "task_suite" / "suite"
     records = [json.loads(path.read_text()) for path in sorted(folder.glob("pip__DMC*.json"))]
-    assert len(records) == 6 and {r["action_repeat"] for r in records} == {2}
+    assert len(records) >= 6 and {r["action_repeat"] for r in records} == {2}
+    budgets = {r["env"]: (r["steps"], r["simulator_steps"]) for r in records}
+    assert budgets["DMCPendulumSwingup-v0"] == budgets["DMCCartpoleSwingupSparse-v0"] == (100_000, 200_000)
+    assert all(budgets[env] == (50_000, 100_000) for env in suite.DMC_TASKS[2:] if env in budgets)
     pendulum, cartpole = (suite.summarize(records, env_id, ["pip"])[0] for env_id in suite.DMC_TASKS[:2])
     assert {k: round(v, 1) for k, v in pendulum["return_at_step"].items()} == {"100000": 865.6, "200000": 810.8}
     assert {k: round(v, 1) for k, v in cartpole["return_at_step"].items()} == {"100000": 292.1, "200000": 475.8}
