@@ -165,6 +165,10 @@ def test_a_policy_saved_before_the_unnormalizer_existed_still_loads():
 def test_vec_normalize_that_cannot_be_inverted_is_refused():
     with pytest.raises(ValueError, match="VecFrameStack outside VecNormalize"):
         pip(VecFrameStack(VecNormalize(grid_venv()), 2))
+    model = pip(grid_venv())
+    with pytest.raises(ValueError, match="VecFrameStack outside VecNormalize"):
+        model.set_env(VecFrameStack(VecNormalize(grid_venv()), 2))
+    assert not isinstance(model.get_env(), VecFrameStack)  # the model keeps the environment it had
     with pytest.raises(ValueError, match="FlattenObservation before VecNormalize"):
         CACLA("MlpPolicy", VecNormalize(DummyVecEnv([lambda: DriftEnv(dict_obs=True)])), learning_starts=10)
 

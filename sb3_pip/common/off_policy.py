@@ -223,8 +223,8 @@ class ValueCriticAlgorithm(ModelFiles):
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's; the policy then inverts the new environment's ``VecNormalize`` (if any)."""
+        check_normalizer_position(env if isinstance(env, VecEnv) else None, type(self).__name__)  # before it is set
         super().set_env(env, force_reset)
-        check_normalizer_position(self.env, type(self).__name__)
         self._sync_coordinates()
 
     def _sync_coordinates(self) -> None:
