@@ -11,7 +11,14 @@ import numpy as np
 import pytest
 import sparse_envs  # noqa: F401
 import torch as th
-from gymnasium.wrappers import FlattenObservation, RescaleAction, RescaleObservation, TimeAwareObservation, TimeLimit
+from gymnasium.wrappers import (
+    FlattenObservation,
+    NormalizeObservation,
+    RescaleAction,
+    RescaleObservation,
+    TimeAwareObservation,
+    TimeLimit,
+)
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
@@ -241,11 +248,12 @@ MATRIX = {
     "RescaleObservation": lambda: grid_venv(rescaled),
     "TimeAwareObservation": lambda: grid_venv(TimeAwareObservation),
     "FlattenObservation": lambda: grid_venv(FlattenObservation),
+    "NormalizeObservation": lambda: grid_venv(NormalizeObservation),
     "Monitor": lambda: grid_venv(Monitor),
     "TimeLimit": lambda: grid_venv(lambda e: TimeLimit(e, 10)),
 }
 #: the wrappers through which the perfect model is refused
-REFUSES_PERFECT = {"VecFrameStack", "RescaleObservation", "TimeAwareObservation"}
+REFUSES_PERFECT = {"VecFrameStack", "RescaleObservation", "TimeAwareObservation", "NormalizeObservation"}
 
 
 @pytest.mark.parametrize("wrapper", sorted(MATRIX))
