@@ -10,7 +10,7 @@ the coordinates under wrappers (:mod:`~sb3_pip.common.coordinates`).
 It overrides these documented methods of SB3's ``OffPolicyAlgorithm`` (and calls SB3's in each): ``_wrap_env`` (the
 non-finite guard and flat observations), ``get_env`` (without the guard), ``_convert_train_freq`` (episodes with
 several envs), ``_setup_learn`` (``learn()``'s budget), ``collect_rollouts`` (the budget, with an episode-based
-``train_freq``), ``_sample_action`` (random actions from a non-finite observation; the normaliser's statistics),
+``train_freq``), ``_sample_action`` (random actions from a non-finite observation),
 ``_store_transition`` (episode ends, the standardised features' statistics, leaving a non-finite step out),
 ``dump_logs`` (``rollout/non_finite_skipped``), ``learn`` and ``predict`` (torch threads), ``set_env`` and ``save``
 (the statistics of a ``VecNormalize``, which the policy inverts), and, through
@@ -302,7 +302,6 @@ class ValueCriticAlgorithm(ModelFiles):
         """SB3's; an env whose last observation was non-finite (with ``skip_non_finite``, its step was left out) acts
         at random: the policy refuses to act on it, and the transition it starts is left out of the buffer as well.
         (SB3's ``_sample_action`` acts on ``_last_obs``; that env's row is zero while it runs.)"""
-        self._sync_coordinates()  # a VecNormalize's statistics move with every step
         last_obs = self._last_obs
         stuck = None
         if self.skip_non_finite and isinstance(last_obs, np.ndarray) and self.num_timesteps >= learning_starts:
@@ -438,6 +437,8 @@ class ValueCriticAlgorithm(ModelFiles):
         """SB3's ``predict``, run with ``torch_threads`` torch threads (torch's setting is given back after). A model
         trained on ``Dict`` observations takes them as that environment gives them (see
         ``ValueCriticPolicy.obs_to_tensor``); observations normalised by the environment's ``VecNormalize`` are mapped
-        back through its current statistics (without an environment, through those the model was saved with)."""
+        back through its current statistics (without an environment, through those the model was saved with). The
+        training rollouts act through here too (SB3's ``_sample_action``), so each action takes the statistics that
+        normalised its observation."""
         self._sync_coordinates()
         return super().predict(observation, state, episode_start, deterministic)
