@@ -38,17 +38,24 @@ __all__ = [
 ]
 
 
-def _transparent_vec_wrapper(wrapper: VecEnvWrapper) -> bool:
-    """Wrappers of sb3-pip's own that keep what they pass on in the environment's coordinates: the non-finite guard
-    (observations untouched) and the flattening of ``Dict`` observations (their entries concatenated)."""
-    return isinstance(wrapper, (VecFiniteGuard, VecFlattenObservation))
+#: the Gymnasium wrapper class that transforms each ``kind`` of :func:`_changes`
+_WRAPPER_CLASSES: dict[str, type[gym.Wrapper]] = {"observation": gym.ObservationWrapper, "action": gym.ActionWrapper}
+
+
+def _vec_wrapper_changes(wrapper: VecEnvWrapper, kind: str) -> bool:
+    """Whether a VecEnv wrapper changes the ``kind`` (``"observation"`` or ``"action"``) it passes on: its space differs
+    from the one it wraps, unless it is one of sb3-pip's own, which keep the environment's coordinates (the non-finite
+    guard leaves observations untouched, the flattening of ``Dict`` observations concatenates their entries)."""
+    if isinstance(wrapper, (VecFiniteGuard, VecFlattenObservation)):
+        return False
+    return getattr(wrapper, f"{kind}_space") != getattr(wrapper.venv, f"{kind}_space")
 
 
 def _gym_changes(env: gym.Env, kind: str) -> list[str]:
     """The wrappers of a Gymnasium env that change its ``kind`` (``"observation"`` or ``"action"``) from the
     unwrapped env's: a ``gymnasium.ObservationWrapper`` (an ``ActionWrapper``), unless it is the identity
     (``FlattenObservation`` of a flat ``Box``), or any wrapper whose space differs from the one it wraps."""
-    wrapper_class = gym.ObservationWrapper if kind == "observation" else gym.ActionWrapper
+    wrapper_class = _WRAPPER_CLASSES[kind]
     attribute = f"{kind}_space"
     names = []
     while isinstance(env, gym.Wrapper):
@@ -64,7 +71,6 @@ def _gym_changes(env: gym.Env, kind: str) -> list[str]:
 def _changes(env: VecEnv | None, kind: str) -> list[str]:
     if env is None:
         return []
-    attribute = f"{kind}_space"
     names = []
     normalizers = 0
     while isinstance(env, VecEnvWrapper):
@@ -72,14 +78,14 @@ def _changes(env: VecEnv | None, kind: str) -> list[str]:
             normalizers += 1
             if normalizers > 1:  # only the outermost is inverted (the one SB3's algorithms find)
                 names.append("VecNormalize (an inner one)")
-        elif not _transparent_vec_wrapper(env) and getattr(env, attribute) != getattr(env.venv, attribute):
+        elif _vec_wrapper_changes(env, kind):
             names.append(type(env).__name__)
         env = env.venv
     envs = getattr(env, "envs", None)
     if envs:  # DummyVecEnv: its first env's wrappers, one by one
         return names + _gym_changes(envs[0], kind)
     # another VecEnv (SubprocVecEnv ...): its envs' wrappers can only be asked whether they are of a class
-    wrapper_class = gym.ObservationWrapper if kind == "observation" else gym.ActionWrapper
+    wrapper_class = _WRAPPER_CLASSES[kind]
     if env.env_is_wrapped(wrapper_class, indices=[0])[0]:
         names.append(f"a gymnasium.{wrapper_class.__name__} inside {type(env).__name__}")
     return names
@@ -133,7 +139,7 @@ def check_normalizer_position(env: VecEnv | None, algorithm: str) -> None:
                     "invert: put VecNormalize outermost (e.g. VecNormalize(VecFrameStack(venv, n)))."
                 )
             return
-        if not _transparent_vec_wrapper(env) and env.observation_space != env.venv.observation_space:
+        if _vec_wrapper_changes(env, "observation"):
             outside.append(type(env).__name__)
         env = env.venv
 
