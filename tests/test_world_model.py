@@ -62,7 +62,7 @@ def test_pip_holds_every_model_in_its_world_model():
     model = learned(reward_model=True, intrinsic_reward=1.0)
     world_model = model.world_model
     assert model.policy.world_model is world_model
-    assert list(world_model.parts) == ["dynamics", "reward_model", "novelty"]
+    assert list(world_model.parts) == ["dynamics", "reward_model", "novelty", "termination"]
     assert isinstance(world_model.dynamics, DynamicsPart) and world_model.dynamics.model is model.policy.dynamics
     assert isinstance(world_model.reward, RewardPart) and isinstance(world_model.novelty, NoveltyPart)
     assert set(world_model.optimizers()) == {"dynamics.optimizer", "reward_model.optimizer", "novelty.optimizer"}
@@ -79,7 +79,7 @@ def test_imagine_gives_states_and_rewards_of_the_plans():
     obs = th.rand(3, 2)
     plans = 0.2 * th.rand(3, 4, 5, 2) - 0.1
     with th.no_grad():
-        states, rewards = model.world_model.imagine(obs, plans)
+        states, rewards, _, _ = model.world_model.imagine(obs, plans)
         assert states.shape == (3, 4, 5, 2) and rewards.shape == (3, 4, 5)
         # the first step starts from obs, later ones from the previous predicted state
         first = model.world_model.reward(obs[:, None, :].expand(3, 4, 2), plans[:, :, 0], states[:, :, 0])

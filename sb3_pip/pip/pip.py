@@ -80,6 +80,11 @@ class PIP(ValueCriticAlgorithm):
         :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`, about 1 on familiar states, at most 5), so the values of
         unexplored states rise and plans head there; the reward model learns the environment's rewards only. ``0``: off
     :param intrinsic_reward_kwargs: keyword arguments of :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`
+    :param termination_model: learn which states end an episode (a fall, a goal; not a time limit) and the reward of
+        that last step, from the terminations in the replay buffer (``train/termination_loss``), and score plans as if
+        nothing follows such a state (:class:`~sb3_pip.common.world_model.termination.TerminationPart`). It does
+        nothing until the first termination, so runs on tasks that only time out are the same without it. With
+        ``n_steps > 1`` the last step's reward it learns is the n-step return of the transitions that end episodes
     :param action_noise: optional extra noise on the planned actions (exploration comes from the planner)
     :param replay_buffer_class: replay buffer class (``None``: SB3's ``ReplayBuffer``)
     :param replay_buffer_kwargs: its keyword arguments
@@ -123,6 +128,7 @@ class PIP(ValueCriticAlgorithm):
         reward_model_kwargs: dict[str, Any] | None = None,
         intrinsic_reward: float = 0.0,
         intrinsic_reward_kwargs: dict[str, Any] | None = None,
+        termination_model: bool = True,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -173,6 +179,7 @@ class PIP(ValueCriticAlgorithm):
         self.reward_model_kwargs = check_kwargs(reward_model_kwargs, "reward_model_kwargs")
         self.intrinsic_reward = intrinsic_reward
         self.intrinsic_reward_kwargs = check_kwargs(intrinsic_reward_kwargs, "intrinsic_reward_kwargs")
+        self.termination_model = termination_model
         self._env_id: str | None = getattr(env_attr(self.env, "spec"), "id", None)
         if _init_setup_model:
             if self._dynamics_is_learned() and isinstance(learning_starts, int) and learning_starts < 2:
@@ -209,6 +216,7 @@ class PIP(ValueCriticAlgorithm):
                 "explores through its planner; extra noise is optional."
             )
         check_real(self.intrinsic_reward, "intrinsic_reward", 0.0, hint=": e.g. 1.0, or 0 for none")
+        check_bool(self.termination_model, "termination_model")
         for setting, used in (
             ("reward_model=True", self.reward_model),
             (f"intrinsic_reward={self.intrinsic_reward}", self.intrinsic_reward),
@@ -248,6 +256,8 @@ class PIP(ValueCriticAlgorithm):
             parts["reward_model"].update(self.reward_model_kwargs)
         if self.intrinsic_reward > 0:
             parts["novelty"] = dict(weight=self.intrinsic_reward, **self.intrinsic_reward_kwargs)
+        if self.termination_model:
+            parts["termination"] = {}
         return WorldModel.build(self.observation_space, self.action_space, parts).to(self.device)  # type: ignore[arg-type]
 
     def _setup_model(self) -> None:

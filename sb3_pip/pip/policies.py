@@ -236,12 +236,27 @@ class PIPPolicy(ValueCriticPolicy):
     def step_values(self, imagination: Imagination) -> th.Tensor:
         """Per-step values of plans given what the world model predicts along them: ``V(s_{n+1})`` (the paper's), or
         with a reward model ``r_hat(s_n, a_n, s_{n+1})`` plus ``gamma V(s_N)`` on the last step. Shape
-        ``(*K, B, P, N)``."""
-        states, rewards = imagination
+        ``(*K, B, P, N)``.
+
+        Where the world model predicts terminations (``p_n``: arriving in ``s_{n+1}`` ends the episode), nothing
+        after a termination counts: each step is weighted by the probability that the episode is still running
+        when it starts, ``prod_{k<n} (1 - p_k)``, and a step's value is ``(1 - p_n) V(s_{n+1}) + p_n r_end(s_{n+1})``
+        (the predicted reward of a last step); with a reward model, ``gamma V(s_N)`` is weighted by the probability
+        that the episode runs past the last step."""
+        states, rewards, terminations, terminal_rewards = imagination
+        if terminations is None:
+            if rewards is None:
+                return self.critic.values(states)
+            last_value = self.planning_model.reward.discount * self.critic.values(states[..., -1, :])  # type: ignore[union-attr]
+            return th.cat((rewards[..., :-1], rewards[..., -1:] + last_value.unsqueeze(-1)), dim=-1)
+        running_after = th.cumprod(1.0 - terminations, dim=-1)
+        running_before = th.cat((th.ones_like(running_after[..., :1]), running_after[..., :-1]), dim=-1)
         if rewards is None:
-            return self.critic.values(states)
+            values = (1.0 - terminations) * self.critic.values(states) + terminations * terminal_rewards
+            return running_before * values
         last_value = self.planning_model.reward.discount * self.critic.values(states[..., -1, :])  # type: ignore[union-attr]
-        return th.cat((rewards[..., :-1], rewards[..., -1:] + last_value.unsqueeze(-1)), dim=-1)
+        values = running_before * rewards
+        return th.cat((values[..., :-1], values[..., -1:] + (running_after[..., -1] * last_value).unsqueeze(-1)), dim=-1)
 
     def aggregate_members(self, values: th.Tensor) -> th.Tensor:
         """Combine per-step values of an ensemble's members ``(K, ...)`` into ``(...)`` (``ensemble_aggregation``)."""

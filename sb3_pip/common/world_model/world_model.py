@@ -17,6 +17,7 @@ from sb3_pip.common.world_model.dynamics import DynamicsPart
 from sb3_pip.common.world_model.novelty import NoveltyPart
 from sb3_pip.common.world_model.registry import get_part_class
 from sb3_pip.common.world_model.reward import RewardPart
+from sb3_pip.common.world_model.termination import TerminationPart
 
 __all__ = ["Imagination", "OptimizerGroup", "WorldModel"]
 
@@ -28,6 +29,11 @@ class Imagination(NamedTuple):
     states: th.Tensor
     #: the predicted rewards ``r_hat(s_n, a_n, s_{n+1})``, ``(*K, B, P, N)``, or ``None`` without a reward model
     rewards: th.Tensor | None
+    #: the probability that arriving in ``s_{n+1}`` ends the episode, ``(*K, B, P, N)``, or ``None`` without an
+    #: active termination part
+    terminations: th.Tensor | None = None
+    #: the reward of a step that ends the episode in ``s_{n+1}``, ``(*K, B, P, N)`` (``None`` as ``terminations``)
+    terminal_rewards: th.Tensor | None = None
 
 
 class OptimizerGroup:
@@ -120,6 +126,11 @@ class WorldModel(nn.Module):
         """The novelty part, or ``None``."""
         return self.part(NoveltyPart.name)  # type: ignore[return-value]
 
+    @property
+    def termination(self) -> TerminationPart | None:
+        """The termination part, or ``None``."""
+        return self.part(TerminationPart.name)  # type: ignore[return-value]
+
     def optimizers(self) -> dict[str, th.optim.Optimizer]:
         """Every part's optimizers, named ``<part>.<optimizer>``."""
         return {f"{name}.{key}": opt for name, part in self.parts.items() for key, opt in part.optimizers().items()}
@@ -133,12 +144,15 @@ class WorldModel(nn.Module):
     def imagine(self, obs: th.Tensor, plans: th.Tensor) -> Imagination:
         """Unroll ``plans`` ``(B, P, N, A)`` from ``obs`` ``(B, obs_dim)`` (see :class:`Imagination`)."""
         states = self.dynamics.imagine(obs, plans)
-        reward = self.reward
-        if reward is None:
-            return Imagination(states, None)
-        start = obs[:, None, None, :].expand(*states.shape[:-2], 1, obs.shape[-1])  # s_0 of every plan
-        previous = th.cat((start, states[..., :-1, :]), dim=-2)
-        return Imagination(states, reward(previous, plans, states))
+        rewards = None
+        if self.reward is not None:
+            start = obs[:, None, None, :].expand(*states.shape[:-2], 1, obs.shape[-1])  # s_0 of every plan
+            previous = th.cat((start, states[..., :-1, :]), dim=-2)
+            rewards = self.reward(previous, plans, states)
+        termination = self.termination
+        if termination is None or not termination.is_active:
+            return Imagination(states, rewards)
+        return Imagination(states, rewards, *termination(states))
 
     # --- learning -------------------------------------------------------------------------------------------------
 
