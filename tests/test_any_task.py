@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -14,34 +13,9 @@ from sb3_pip import CACLA, PIP
 from sb3_pip.common.features import NormalizedFeaturesExtractor, RBFFeaturesExtractor
 from sb3_pip.common.flatten import VecFlattenObservation
 from tests.algorithms import ALGOS, FAST_PLANNER, SMALL_NET
+from tests.space_envs import DriftEnv
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
-
-
-class DriftEnv(gym.Env):
-    """A point that drifts with the action in ``dim`` dimensions, far from the origin, under the declared bounds."""
-
-    def __init__(self, dim: int = 6, bound: float = np.inf, dict_obs: bool = False) -> None:
-        box = spaces.Box(-bound, bound, (dim,), dtype=np.float32)
-        self.observation_space = spaces.Dict({"a": spaces.Box(-bound, bound, (2,)), "b": box}) if dict_obs else box
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self.dim, self.dict_obs = dim, dict_obs
-
-    def _obs(self):
-        x = self.state.astype(np.float32)
-        return {"a": x[:2].copy(), "b": x} if self.dict_obs else x
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.state = 1000.0 + self.np_random.normal(size=self.dim) * 50.0
-        self.t = 0
-        return self._obs(), {}
-
-    def step(self, action):
-        self.state[:2] += 10.0 * np.asarray(action, dtype=np.float64)
-        self.t += 1
-        reward = float(-np.abs(self.state[:2] - 1000.0).sum() / 100.0)
-        return self._obs(), reward, False, self.t >= 20, {}
 
 
 def settings(model_class):

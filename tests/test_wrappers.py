@@ -27,7 +27,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecFram
 from sb3_pip import CACLA, PIP
 from sb3_pip.common.coordinates import ObservationUnnormalizer, action_changes, observation_changes
 from sb3_pip.common.finite_guard import guard_finite
-from tests.test_any_task import DriftEnv
+from tests.space_envs import DriftEnv
 
 GRID = "ContinuousGridWorld-v0"
 FAST_PLANNER = dict(n_particles=10, n_iterations=2, plan_length=3, n_neighbors=5)
