@@ -10,8 +10,12 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_pip import PIP
 from sb3_pip.common.world_model import FitContext, Imagination, TerminationPart
-from tests.algorithms import quick_model
+from tests.algorithms import FAST_PLANNER, SMALL_NET, quick_model
 
+#: small networks and a small swarm: these tests check what is learned and planned, not how well
+SMALL = dict(
+    learning_starts=100, policy_kwargs=dict(net_arch=SMALL_NET, planner_kwargs=FAST_PLANNER), dynamics_kwargs=dict(epochs=5)
+)
 BOX = spaces.Box(-2.0, 2.0, (2,), np.float32)
 ACTIONS = spaces.Box(-1.0, 1.0, (1,), np.float32)
 
@@ -101,7 +105,7 @@ def test_with_a_reward_model_the_bootstrap_counts_only_if_the_episode_runs_on():
 def test_a_task_that_only_times_out_gives_the_same_run_with_or_without_it():
     runs = []
     for termination_model in (True, False):
-        model = PIP("MlpPolicy", "Pendulum-v1", seed=3, learning_starts=100, termination_model=termination_model)
+        model = PIP("MlpPolicy", "Pendulum-v1", seed=3, termination_model=termination_model, **SMALL)
         model.learn(300)
         assert ("termination" in model.world_model.parts) is termination_model
         runs.append(
@@ -111,8 +115,8 @@ def test_a_task_that_only_times_out_gives_the_same_run_with_or_without_it():
 
 
 def test_pip_learns_terminations_and_saves_them(tmp_path):
-    model = PIP("MlpPolicy", Cliff(), seed=0, learning_starts=200)
-    model.learn(600)
+    model = PIP("MlpPolicy", Cliff(), seed=0, **SMALL)
+    model.learn(400)
     part = model.world_model.termination
     assert part.is_active and "termination.optimizer" in model.world_model.optimizer_group.state_dict()
     assert "train/termination_loss" in model.logger.name_to_value
