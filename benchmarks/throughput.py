@@ -49,27 +49,37 @@ ALGOS = ("pip", "sac", "td3", "crossq")
 CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 
 
-def section_or_defaults(algo: str, task: str) -> str | None:
-    """The project's configuration file of ``algo`` when it has a section for ``task``, else ``None`` (defaults)."""
+def section_or_defaults(algo: str, task: str, pip_conf: str | None = None) -> str | None:
+    """The project's configuration file of ``algo`` (for PIP ``pip_conf`` where given) when it has a section for
+    ``task``, else ``None`` (defaults)."""
     import yaml
 
-    path = CONFIGS / f"{algo}.yml"
+    path = Path(pip_conf) if algo == "pip" and pip_conf is not None else CONFIGS / f"{algo}.yml"
     if not path.exists():
         return None
     with open(path, encoding="utf-8") as file:
         return str(path) if task in (yaml.safe_load(file) or {}) else None
 
 
-def build(algo: str, task: str, seed: int = 0, **hyperparams: Any) -> Any:
-    """The model of ``algo`` on ``task`` with the project's settings (``hyperparams`` replace them)."""
+def build(algo: str, task: str, seed: int = 0, pip_conf: str | None = None, **hyperparams: Any) -> Any:
+    """The model of ``algo`` on ``task`` with the project's settings (``hyperparams`` replace them; ``pip_conf``: PIP's
+    configuration file, default ``zoo_configs/pip.yml``)."""
     import gymnasium as gym
     import sparse_envs  # noqa: F401  (registers the project's ids)
 
     from sb3_pip.experiments.specs import AlgoConfig
     from sb3_pip.experiments.training import build_model
 
-    config = AlgoConfig(algo, section_or_defaults(algo, task), hyperparams)
+    config = AlgoConfig(algo, section_or_defaults(algo, task, pip_conf), hyperparams)
     return build_model(config, task, gym.make(task), seed)
+
+
+def config_name(path: str | None) -> str:
+    """How a run's record names its settings: ``zoo_configs`` for the bundled files, the file for another, or
+    ``defaults``."""
+    if path is None:
+        return "defaults"
+    return "zoo_configs" if Path(path).resolve().parent == CONFIGS else Path(path).as_posix()
 
 
 class WarmUpEnd(BaseCallback):
@@ -86,10 +96,10 @@ class WarmUpEnd(BaseCallback):
         return True
 
 
-def throughput(algo: str, task: str, steps: int) -> dict[str, Any]:
+def throughput(algo: str, task: str, steps: int, pip_conf: str | None = None) -> dict[str, Any]:
     """Train ``algo`` on ``task`` for ``steps`` steps and time the whole ``learn()`` call, and its part after the
     random warm-up (``learning_starts``) and the first model fit."""
-    model = build(algo, task)
+    model = build(algo, task, pip_conf=pip_conf)
     warm_up = WarmUpEnd()
     start = time.perf_counter()
     model.learn(steps, callback=warm_up)
@@ -101,7 +111,7 @@ def throughput(algo: str, task: str, steps: int) -> dict[str, Any]:
     record: dict[str, Any] = {
         "task": task,
         "algo": algo,
-        "config": "zoo_configs" if section_or_defaults(algo, task) else "defaults",
+        "config": config_name(section_or_defaults(algo, task, pip_conf)),
         "steps": steps,
         "learning_starts": int(model.learning_starts),
         "seconds": round(seconds, 2),
@@ -301,6 +311,11 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--algos", nargs="+", default=list(ALGOS))
     parser.add_argument("--steps", type=int, default=3000, help="steps per throughput run (default 3000)")
+    parser.add_argument(
+        "--pip-conf",
+        default=None,
+        help="PIP's configuration file for the tasks it has a section for (default: zoo_configs/pip.yml)",
+    )
     parser.add_argument("--trap-task", default="SparsePendulum-v0")
     parser.add_argument("--trap-steps", type=int, default=1500, help="steps per thread-trap run (default 1500)")
     parser.add_argument("--grid-envs", type=int, default=64, help="environments of the paper-scale grid run (default 64)")
@@ -344,7 +359,7 @@ def main() -> None:
         with torch_threads(1):  # the baselines too: their small networks are fastest on one thread here as well
             for task in args.tasks:
                 for algo in args.algos:
-                    records.append(throughput(algo, task, args.steps))
+                    records.append(throughput(algo, task, args.steps, args.pip_conf))
                     write()
         for key in ("steps_per_s", "trained_steps_per_s"):
             speed = {(r["task"], r["algo"]): r[key] for r in records}

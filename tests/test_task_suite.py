@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from sb3_pip.experiments import AlgoConfig, LocalLauncher, RunResult, RunSpec, execute, plan, run
 
@@ -168,10 +169,10 @@ def test_the_default_runs(suite, tmp_path):
     assert all("checkpoint_every_steps" not in spec.identity() for spec in specs)
     confs = {(spec.algo, spec.env_id): spec.settings["conf_file"] for spec in specs}
     assert confs["pip", "SparsePendulum-v0"] == confs["pip", "ContinuousGridWorld-v0"] == "zoo_configs/pip.yml"
-    # their intrinsic rewards, and the cartpole's 3-step returns
-    assert confs["pip", "MountainCarContinuous-v0"] == confs["pip", "DMCPendulumSwingup-v0"] == "zoo_configs/pip.yml"
-    assert confs["pip", "DMCCartpoleSwingupSparse-v0"] == "zoo_configs/pip.yml"
-    assert confs["pip", "Pendulum-v1"] is None and confs["sac", "Pendulum-v1"] is None
+    # one configuration: the library's defaults on every other task
+    others = [env_id for env_id in suite.TASKS if env_id not in ("SparsePendulum-v0", "ContinuousGridWorld-v0")]
+    assert all(confs["pip", env_id] is None for env_id in others)
+    assert confs["sac", "Pendulum-v1"] is None
     assert confs["sac-zoo", "MountainCarContinuous-v0"] == "rl_zoo3/hyperparams/sac.yml"
     assert all(spec.config.hyperparams == {} and spec.config.policy_kwargs == {} for spec in specs)
 
@@ -395,11 +396,29 @@ def test_the_committed_dmc_records_read_in_simulator_steps(suite):
     budgets = {r["env"]: (r["steps"], r["simulator_steps"]) for r in records}
     assert budgets["DMCPendulumSwingup-v0"] == budgets["DMCCartpoleSwingupSparse-v0"] == (100_000, 200_000)
     assert all(budgets[env] == (50_000, 100_000) for env in suite.DMC_TASKS[2:] if env in budgets)
+    assert all(r["conf_file"] is None for r in records)  # the library's defaults, one configuration
     pendulum, cartpole = (suite.summarize(records, env_id, ["pip"])[0] for env_id in suite.DMC_TASKS[:2])
-    assert {k: round(v, 1) for k, v in pendulum["return_at_step"].items()} == {"100000": 865.6, "200000": 810.8}
-    assert {k: round(v, 1) for k, v in cartpole["return_at_step"].items()} == {"100000": 292.1, "200000": 475.8}
+    assert {k: round(v, 1) for k, v in pendulum["return_at_step"].items()} == {"100000": 668.9, "200000": 745.7}
+    assert {k: round(v, 1) for k, v in cartpole["return_at_step"].items()} == {"100000": 85.9, "200000": 445.0}
     check = suite.check_target(suite.TARGETS[2], records)
-    assert check["steps"] == 200_000 and check["agent_steps"] == 100_000 and check["result"] == "met"
+    assert check["steps"] == 200_000 and check["agent_steps"] == 100_000 and check["result"] == "missed"
+
+
+def test_the_per_task_trial_keeps_the_settings_pip_yml_had(suite):
+    """The per-task settings that left zoo_configs/pip.yml: their file configures the same three tasks, and the runs
+    made with them name it (and the file they were made with)."""
+    conf = SCRIPT.parents[1] / "benchmarks" / "configs" / "pip_per_task.yml"
+    sections = yaml.safe_load(conf.read_text())
+    assert sections["MountainCarContinuous-v0"]["intrinsic_reward"] == 1.0
+    assert sections["DMCPendulumSwingup-v0"]["intrinsic_reward"] == 0.1
+    assert sections["DMCCartpoleSwingupSparse-v0"]["n_steps"] == 3
+    config, name = suite.algo_config("pip", "DMCCartpoleSwingupSparse-v0", str(conf))
+    assert name == config.conf_file == str(conf)
+    name = "benchmarks/configs/pip_per_task.yml"  # as the command gives it, from the repository's root
+    folder = SCRIPT.parents[1] / "docs" / "data" / "task_suite" / "trials" / "per_task"
+    records = [json.loads(path.read_text()) for path in sorted(folder.glob("pip__*.json"))]
+    assert len(records) == 9 and {r["env"] for r in records} == set(sections)
+    assert {(r["conf_file"], r["made_with_conf_file"]) for r in records} == {(name, "zoo_configs/pip.yml")}
 
 
 def test_threads_and_keep_models_reach_every_run(suite, tmp_path):

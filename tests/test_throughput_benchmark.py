@@ -23,7 +23,7 @@ import sys
 sys.path.insert(0, sys.argv[1])
 import throughput
 
-def tiny_build(algo, task, seed=0, **hyperparams):
+def tiny_build(algo, task, seed=0, pip_conf=None, **hyperparams):
     import gymnasium as gym
     import sparse_envs  # noqa: F401
     from sb3_pip.experiments.specs import AlgoConfig
@@ -32,7 +32,7 @@ def tiny_build(algo, task, seed=0, **hyperparams):
     planner = dict(n_particles=4, n_iterations=1, plan_length=2, n_neighbors=2)
     policy_kwargs = dict(planner_kwargs=planner) if algo == "pip" else {}
     hyperparams = {"learning_starts": 20, **hyperparams}
-    config = AlgoConfig(algo, throughput.section_or_defaults(algo, task), hyperparams, policy_kwargs)
+    config = AlgoConfig(algo, throughput.section_or_defaults(algo, task, pip_conf), hyperparams, policy_kwargs)
     return build_model(config, task, gym.make(task), seed)
 
 throughput.build = tiny_build
@@ -75,6 +75,21 @@ def test_throughput_and_thread_trap_records(tmp_path: Path) -> None:
     # PIP gives torch's setting back after learn() and predict(), whatever the case set
     assert [r["torch_threads_after"] for r in trap] == [default, default, 1] * 2
     assert all(r["train_ratio_to_one_thread"] > 0 for r in trap)
+
+
+def test_pip_conf_chooses_the_file_of_pip_s_sections() -> None:
+    """``--pip-conf``: PIP takes its section of that file where it has one, the library's defaults elsewhere, and the
+    record names the file; the other algorithms keep their bundled files."""
+    spec = importlib.util.spec_from_file_location("throughput", ROOT / "benchmarks" / "throughput.py")
+    throughput = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(throughput)
+    trial = str(ROOT / "benchmarks" / "configs" / "pip_per_task.yml")
+    assert throughput.section_or_defaults("pip", "MountainCarContinuous-v0") is None  # one configuration: defaults
+    assert throughput.section_or_defaults("pip", "MountainCarContinuous-v0", trial) == trial
+    assert throughput.section_or_defaults("pip", "Pendulum-v1", trial) is None
+    assert throughput.section_or_defaults("sac", "SparsePendulum-v0", trial) == str(ROOT / "zoo_configs" / "sac.yml")
+    assert throughput.config_name(trial) == trial and throughput.config_name(None) == "defaults"
+    assert throughput.config_name(throughput.section_or_defaults("pip", "SparsePendulum-v0")) == "zoo_configs"
 
 
 @pytest.mark.slow

@@ -267,13 +267,7 @@ def test_bundled_configs_are_shipped_and_numeric():
     for algo in BUNDLED_CONFIGS:
         assert config_path(algo) == REPO / "zoo_configs" / f"{algo}.yml"  # editable install: the repository's files
         config = yaml.safe_load(config_path(algo).read_text())
-        assert set(config) == (
-            {GRID, PENDULUM, "MountainCarContinuous-v0", "DMCPendulumSwingup-v0", "DMCCartpoleSwingupSparse-v0", "default"}
-            if algo == "pip"
-            else {GRID, PENDULUM, "default"}
-            if algo == "cacla"
-            else {GRID, PENDULUM}
-        )
+        assert set(config) == ({GRID, PENDULUM, "default"} if algo in ("pip", "cacla") else {GRID, PENDULUM})
         if "default" in config:  # any other environment gets the library's defaults
             assert config["default"] == {"n_timesteps": 10_000, "policy": "MlpPolicy"}
         for hyperparams in config.values():

@@ -1,6 +1,8 @@
-# PIP (Planning-Integrated Policy) on the sparse-reward environments, with sb3-pip's settings, chosen with
-# benchmarks/sample_efficiency.py, for MountainCarContinuous-v0 benchmarks/exploration.py, and for
-# the two DeepMind Control tasks benchmarks/task_suite.py (the measurements are in docs/results.md and docs/task_suite.md).
+# PIP (Planning-Integrated Policy) on the paper's two sparse-reward environments, with sb3-pip's settings, chosen with
+# benchmarks/sample_efficiency.py (the measurements are in docs/results.md). Every other environment gets the
+# library's defaults (the `default` section): the task suite runs them on every other task, one configuration, and
+# the per-task settings it once had here (MountainCarContinuous-v0 and two DeepMind Control tasks) are the trial
+# file benchmarks/configs/pip_per_task.yml, with what they measured in docs/task_suite.md.
 # The paper's Table I is `pip_paper.yml`.
 # Used by `sb3-pip train --algo pip` unless -conf/--conf-file is given; override single values with
 # `--hyperparams key:value` (rl-zoo replaces a whole `policy_kwargs`, so repeat all of it when changing it).
@@ -53,35 +55,6 @@ SparsePendulum-v0:
   # on a held-out split); Table I freezes it after pretraining. Random exploration rarely brings the pendulum up, so a
   # frozen model is poor exactly where the swing-up must balance (docs/results.md)
   dynamics_kwargs: {train_freq: 100, gradient_steps: 100}
-
-MountainCarContinuous-v0:
-  n_timesteps: 20000
-  policy: MlpPolicy
-  # PIP's defaults plus an intrinsic reward. The flag (+100) lies far beyond where random actions take the car; until
-  # it is found the critic knows only the action cost, so plans that hold the car still score best and it may never be
-  # found. With intrinsic_reward the critic also learns the novelty of each next state (random network distillation),
-  # so plans that swing the car further than before score higher (benchmarks/exploration.py; docs/results.md)
-  intrinsic_reward: 1.0
-
-DMCPendulumSwingup-v0:
-  n_timesteps: 100000  # agent steps: 200,000 simulator steps at action repeat 2 (the task suite's budget)
-  policy: MlpPolicy
-  # PIP's defaults plus a small intrinsic reward. From starts at rest near the bottom on one side, the swing-up needs
-  # several pumping swings, further ahead than a 5-step plan sees; with the defaults the planner failed there in
-  # training as in evaluation, so the replay buffer held few swing-ups from such starts for the critic to learn from.
-  # The novelty bonus (random network distillation) raises the value of states not seen before, so plans swing
-  # further. Its weight is a tenth of MountainCarContinuous-v0's: the task pays up to 1 a step, and a bonus as large
-  # as that drowned cartpole-swingup_sparse's reward (docs/task_suite.md)
-  intrinsic_reward: 0.1
-
-DMCCartpoleSwingupSparse-v0:
-  n_timesteps: 100000  # agent steps: 200,000 simulator steps at action repeat 2 (the task suite's budget)
-  policy: MlpPolicy
-  # PIP's defaults with 3-step returns for the critic. The task pays 1 a step only with the pole upright and the cart
-  # centred, tens of steps of swinging away from the start; one-step returns move that reward back one step per
-  # bootstrap, 3-step returns three times as fast, so the value of the swings that lead up grows before the noise of
-  # the critic drowns it (docs/task_suite.md)
-  n_steps: 3
 
 # Every other environment: the library's defaults, for the budget of learn() without an argument (rl-zoo reads this
 # section for an id the file has no section for; -n sets another budget)
