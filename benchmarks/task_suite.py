@@ -35,10 +35,9 @@ flat float32 observations; they need the ``dmc`` extra), the MuJoCo ones from ``
 
 Algorithms (``--algos``):
 
-* ``pip``      ``PIP("MlpPolicy", env, seed=...)``: the library's defaults, except where ``zoo_configs/pip.yml`` has
-  a section (the paper's two tasks, with the settings docs/results.md measured; MountainCarContinuous-v0 and
-  DMCPendulumSwingup-v0, the defaults plus an intrinsic reward for exploring; DMCCartpoleSwingupSparse-v0, the
-  defaults with 3-step returns);
+* ``pip``      ``PIP("MlpPolicy", env, seed=...)``: the library's defaults, one configuration, except on the paper's
+  two tasks, where ``zoo_configs/pip.yml`` has the settings docs/results.md measured (the per-task settings the suite
+  once had are the trial file ``benchmarks/configs/pip_per_task.yml``);
 * ``sac``      Stable-Baselines3's SAC with its defaults;
 * ``sac-zoo``  SAC with rl-zoo's tuned hyperparameters (rl_zoo3's bundled ``hyperparams/sac.yml``, read by
   ``sb3_pip.experiments.hyperparams``), on the tasks that file has a section for (MountainCarContinuous-v0 and
