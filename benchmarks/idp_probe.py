@@ -9,6 +9,9 @@ evaluation (steps, mean return, mean episode length, seconds so far):
     python benchmarks/idp_probe.py --model learned --steps 6000 --eval-every 1000 --eval-episodes 5
     python benchmarks/idp_probe.py --model true --steps 3000 --eval-every 500 --eval-episodes 3
 
+``--no-termination-model`` runs PIP without its termination model (``termination_model=False``), as PIP was before
+it had one.
+
 The measurements are in docs/task_suite.md.
 """
 
@@ -63,6 +66,9 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=1000)
     parser.add_argument("--eval-episodes", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--no-termination-model", action="store_true", help="PIP without its termination model (termination_model=False)"
+    )
     args = parser.parse_args()
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -71,7 +77,8 @@ def main() -> None:
 
     env = make_vec_env(ENV_ID, seed=args.seed)
     dynamics = TrueModel() if args.model == "true" else "learned"
-    model = PIP("MlpPolicy", env, seed=args.seed, dynamics_model=dynamics)
+    termination_model = not args.no_termination_model
+    model = PIP("MlpPolicy", env, seed=args.seed, dynamics_model=dynamics, termination_model=termination_model)
     start = time.perf_counter()
     while model.num_timesteps < args.steps:
         model.learn(args.eval_every, reset_num_timesteps=False)
@@ -79,6 +86,7 @@ def main() -> None:
         returns, lengths = evaluate_policy(model, eval_env, n_eval_episodes=args.eval_episodes, return_episode_rewards=True)
         record = dict(
             model=args.model,
+            termination_model=termination_model,
             seed=args.seed,
             steps=int(model.num_timesteps),
             mean_return=float(np.mean(returns)),

@@ -183,3 +183,19 @@ def test_the_committed_runs_of_the_results_page_are_reused(sample_efficiency, tm
     again = sample_efficiency.main([*argv, "--eval-episodes", "20", "--plot-only"])
     capsys.readouterr()
     assert again["ran"] == [] and again["summary"] == result["summary"]
+
+
+@pytest.mark.slow
+def test_the_idp_probe_prints_one_record_per_evaluation():
+    """benchmarks/idp_probe.py on InvertedDoublePendulum-v5 (Gymnasium MuJoCo), shortened: a JSON line per
+    evaluation, with PIP's termination model off as ``--no-termination-model`` asks."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("mujoco")
+    script = SCRIPT.with_name("idp_probe.py")
+    arguments = ["--steps", "1010", "--eval-every", "1010", "--eval-episodes", "1", "--no-termination-model"]
+    out = subprocess.run([sys.executable, str(script), *arguments], check=True, capture_output=True, text=True).stdout
+    records = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    assert len(records) == 1 and records[0]["model"] == "learned" and records[0]["termination_model"] is False
+    assert records[0]["steps"] >= 1010 and records[0]["mean_length"] >= 1
