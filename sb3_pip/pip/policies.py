@@ -244,19 +244,22 @@ class PIPPolicy(ValueCriticPolicy):
         (the predicted reward of a last step); with a reward model, ``gamma V(s_N)`` is weighted by the probability
         that the episode runs past the last step."""
         states, rewards, terminations, terminal_rewards = imagination
-        if terminations is None:
-            if rewards is None:
-                return self.critic.values(states)
-            last_value = self.planning_model.reward.discount * self.critic.values(states[..., -1, :])  # type: ignore[union-attr]
-            return th.cat((rewards[..., :-1], rewards[..., -1:] + last_value.unsqueeze(-1)), dim=-1)
-        running_after = th.cumprod(1.0 - terminations, dim=-1)
-        running_before = th.cat((th.ones_like(running_after[..., :1]), running_after[..., :-1]), dim=-1)
+        last_value = None  # the bootstrap gamma V(s_N) of a reward model's score
         if rewards is None:
-            values = (1.0 - terminations) * self.critic.values(states) + terminations * terminal_rewards
-            return running_before * values
-        last_value = self.planning_model.reward.discount * self.critic.values(states[..., -1, :])  # type: ignore[union-attr]
-        values = running_before * rewards
-        return th.cat((values[..., :-1], values[..., -1:] + (running_after[..., -1] * last_value).unsqueeze(-1)), dim=-1)
+            values = self.critic.values(states)
+            if terminations is not None:
+                values = (1.0 - terminations) * values + terminations * terminal_rewards
+        else:
+            values = rewards
+            last_value = self.planning_model.reward.discount * self.critic.values(states[..., -1, :])  # type: ignore[union-attr]
+        if terminations is not None:
+            running_after = th.cumprod(1.0 - terminations, dim=-1)
+            values = th.cat((th.ones_like(running_after[..., :1]), running_after[..., :-1]), dim=-1) * values
+            if last_value is not None:
+                last_value = running_after[..., -1] * last_value
+        if last_value is None:
+            return values
+        return th.cat((values[..., :-1], values[..., -1:] + last_value.unsqueeze(-1)), dim=-1)
 
     def aggregate_members(self, values: th.Tensor) -> th.Tensor:
         """Combine per-step values of an ensemble's members ``(K, ...)`` into ``(...)`` (``ensemble_aggregation``)."""
