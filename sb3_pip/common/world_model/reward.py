@@ -12,24 +12,14 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_pip.common.box_scaling import box_scaling
 from sb3_pip.common.checks import build_with
 from sb3_pip.common.dynamics.base import BoxModule
 from sb3_pip.common.dynamics.trainer import unscale_actions
-from sb3_pip.common.features.rbf import HUGE_BOUND
 from sb3_pip.common.value_critic import optimizer_step
 from sb3_pip.common.world_model.base import FitContext, WorldModelPart
 
 __all__ = ["RewardModel", "RewardPart"]
-
-
-def _box_scaling(space: spaces.Box) -> tuple[th.Tensor, th.Tensor]:
-    """Centre and half-width of the bounded dimensions of a box; 0 and 1 where a bound is infinite or beyond
-    ``HUGE_BOUND`` (a Box declared with float32-max bounds), whose inputs would otherwise shrink to nothing."""
-    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-    bounded = (np.abs(low) <= HUGE_BOUND) & (np.abs(high) <= HUGE_BOUND) & (high > low)  # False for inf and NaN
-    low, high = np.where(bounded, low, -1.0), np.where(bounded, high, 1.0)
-    center, half = 0.5 * (low + high), 0.5 * (high - low)
-    return th.as_tensor(center, dtype=th.float32), th.as_tensor(half, dtype=th.float32)
 
 
 class RewardModel(BoxModule):
@@ -54,7 +44,7 @@ class RewardModel(BoxModule):
         super().__init__(observation_space, action_space)
         self.set_hidden_layers(net_arch, activation_fn, "reward_model_kwargs")
         for name, space in (("obs", observation_space), ("act", action_space)):
-            center, half = _box_scaling(space)
+            center, half = box_scaling(space)
             # rebuilt from the spaces, so not part of the state dict
             self.register_buffer(f"{name}_center", center, persistent=False)
             self.register_buffer(f"{name}_half", half, persistent=False)

@@ -14,10 +14,10 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_pip.common.box_scaling import box_scaling
 from sb3_pip.common.checks import check_layers, check_real
 from sb3_pip.common.value_critic import optimizer_step
 from sb3_pip.common.world_model.base import FitContext, WorldModelPart
-from sb3_pip.common.world_model.reward import _box_scaling
 
 __all__ = ["TerminationModel", "TerminationPart"]
 
@@ -35,7 +35,7 @@ class TerminationModel(nn.Module):
     def __init__(self, observation_space: spaces.Box, net_arch: list[int] | tuple[int, ...] = (64, 64)) -> None:
         super().__init__()
         self.net_arch = check_layers(net_arch, "termination_model_kwargs net_arch")
-        center, half = _box_scaling(observation_space)
+        center, half = box_scaling(observation_space)
         self.register_buffer("obs_center", center, persistent=False)  # rebuilt from the space, so not saved
         self.register_buffer("obs_half", half, persistent=False)
         obs_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
