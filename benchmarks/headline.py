@@ -3,7 +3,9 @@
 For each seed, the library's defaults learn ``learn()``'s default 10,000 steps (100 episodes), then the model swings
 up from ``--starts`` starts at rest spread evenly over the lower half (``theta`` from ``pi/2`` to ``3 pi/2``, one
 episode of 100 steps each, ``deterministic=True``). A swing-up succeeds when the pendulum is balanced at the
-episode's last step (``info["is_success"]``). Prints one JSON record per seed (success rate, seconds) and a summary:
+episode's last step (``info["is_success"]``). Prints one JSON record per seed (success rate; the training step and
+episode of the first reward, or ``None`` if training never found one; how many training episodes were rewarded;
+seconds) and a summary:
 
     python benchmarks/headline.py --seeds 0 1 2 3 4
 """
@@ -15,6 +17,33 @@ import json
 import time
 
 import numpy as np
+
+
+def reward_tracker():
+    """An SB3 callback recording the first rewarded training step and episode (1-based), and the rewarded episodes."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class RewardTracker(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.first_step: int | None = None
+            self.first_episode: int | None = None
+            self.episodes = 0
+            self.rewarded_episodes = 0
+            self._rewarded = False
+
+        def _on_step(self) -> bool:
+            rewarded = bool(np.any(np.asarray(self.locals["rewards"]) > 0))
+            if rewarded and self.first_step is None:
+                self.first_step, self.first_episode = self.num_timesteps, self.episodes + 1
+            self._rewarded = self._rewarded or rewarded
+            if np.any(self.locals["dones"]):
+                self.episodes += 1
+                self.rewarded_episodes += int(self._rewarded)
+                self._rewarded = False
+            return True
+
+    return RewardTracker()
 
 
 def swing_up_success(model, starts: int) -> list[bool]:
@@ -46,10 +75,20 @@ def main() -> None:
     rates = []
     for seed in args.seeds:
         start = time.perf_counter()
-        model = PIP("SparsePendulum-v0", seed=seed).learn()
+        tracker = reward_tracker()
+        model = PIP("SparsePendulum-v0", seed=seed).learn(callback=tracker)
         successes = swing_up_success(model, args.starts)
         rates.append(float(np.mean(successes)))
-        record = dict(seed=seed, success_rate=rates[-1], successes=successes, seconds=round(time.perf_counter() - start, 1))
+        record = dict(
+            seed=seed,
+            success_rate=rates[-1],
+            successes=successes,
+            first_reward_step=tracker.first_step,
+            first_reward_episode=tracker.first_episode,
+            rewarded_episodes=tracker.rewarded_episodes,
+            episodes=tracker.episodes,
+            seconds=round(time.perf_counter() - start, 1),
+        )
         print(json.dumps(record), flush=True)
     summary = dict(seeds=args.seeds, success_rates=rates, worst=min(rates), seeds_at_90=sum(r >= 0.9 for r in rates))
     print(json.dumps({"summary": summary}), flush=True)

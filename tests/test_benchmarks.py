@@ -199,3 +199,36 @@ def test_the_idp_probe_prints_one_record_per_evaluation():
     records = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
     assert len(records) == 1 and records[0]["model"] == "learned" and records[0]["termination_model"] is False
     assert records[0]["steps"] >= 1010 and records[0]["mean_length"] >= 1
+
+
+def test_the_headline_benchmark_records_the_first_reward_of_training():
+    """benchmarks/headline.py's callback: the step and episode of the first reward, and the rewarded episodes, on a
+    4-step task that pays 1 at the second step of every episode after the first."""
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3 import SAC
+
+    class PaysFromTheSecondEpisode(gym.Env):
+        observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+        def __init__(self):
+            self.episode, self.t = 0, 0
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self.episode, self.t = self.episode + 1, 0
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            self.t += 1
+            reward = float(self.episode >= 2 and self.t == 2)
+            return np.zeros(1, np.float32), reward, False, self.t == 4, {}
+
+    spec = importlib.util.spec_from_file_location("headline", SCRIPT.with_name("headline.py"))
+    headline = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(headline)
+    tracker = headline.reward_tracker()
+    SAC("MlpPolicy", PaysFromTheSecondEpisode(), learning_starts=100, seed=0).learn(20, callback=tracker)
+    assert (tracker.first_step, tracker.first_episode) == (6, 2)
+    assert (tracker.episodes, tracker.rewarded_episodes) == (5, 4)
