@@ -85,6 +85,13 @@ class PIP(ValueCriticAlgorithm):
         nothing follows such a state (:class:`~sb3_pip.common.world_model.termination.TerminationPart`). It does
         nothing until the first termination, so runs on tasks that only time out are the same without it. With
         ``n_steps > 1`` the last step's reward it learns is the n-step return of the transitions that end episodes
+    :param policy_prior: learn an actor ``pi(s)`` whose plan (unrolled closed-loop through the dynamics model) every
+        search tries beside its own candidates; it learns with the critic, one step per critic minibatch, to maximise
+        the planner's score of that plan, through the gradient of the dynamics model and the critic
+        (``train/policy_prior_score``; :class:`~sb3_pip.common.world_model.policy_prior.PolicyPriorPart`). Needs a
+        learned dynamics model. ``False`` (default): off
+    :param policy_prior_kwargs: keyword arguments of
+        :class:`~sb3_pip.common.world_model.policy_prior.PolicyPriorPart` (``learning_rate``, ``net_arch``)
     :param action_noise: optional extra noise on the planned actions (exploration comes from the planner)
     :param replay_buffer_class: replay buffer class (``None``: SB3's ``ReplayBuffer``)
     :param replay_buffer_kwargs: its keyword arguments
@@ -129,6 +136,8 @@ class PIP(ValueCriticAlgorithm):
         intrinsic_reward: float = 0.0,
         intrinsic_reward_kwargs: dict[str, Any] | None = None,
         termination_model: bool = True,
+        policy_prior: bool = False,
+        policy_prior_kwargs: dict[str, Any] | None = None,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -180,6 +189,8 @@ class PIP(ValueCriticAlgorithm):
         self.intrinsic_reward = intrinsic_reward
         self.intrinsic_reward_kwargs = check_kwargs(intrinsic_reward_kwargs, "intrinsic_reward_kwargs")
         self.termination_model = termination_model
+        self.policy_prior = policy_prior
+        self.policy_prior_kwargs = check_kwargs(policy_prior_kwargs, "policy_prior_kwargs")
         self._env_id: str | None = getattr(env_attr(self.env, "spec"), "id", None)
         if _init_setup_model:
             if self._dynamics_is_learned() and isinstance(learning_starts, int) and learning_starts < 2:
@@ -217,6 +228,11 @@ class PIP(ValueCriticAlgorithm):
             )
         check_real(self.intrinsic_reward, "intrinsic_reward", 0.0, hint=": e.g. 1.0, or 0 for none")
         check_bool(self.termination_model, "termination_model")
+        if check_bool(self.policy_prior, "policy_prior") and self.dynamics_model == "perfect":
+            raise ValueError(
+                "policy_prior=True learns through the dynamics model's gradient, and the environment's perfect model "
+                "has none: use dynamics_model='learned' or 'ensemble', or set policy_prior=False."
+            )
         for setting, used in (
             ("reward_model=True", self.reward_model),
             (f"intrinsic_reward={self.intrinsic_reward}", self.intrinsic_reward),
@@ -247,8 +263,9 @@ class PIP(ValueCriticAlgorithm):
         return model
 
     def _make_world_model(self, dynamics: nn.Module, learning_rate: float, schedule: FitSchedule) -> WorldModel:
-        """The world model: the dynamics part, then a reward model and a novelty part where PIP's arguments ask for
-        them (the reward model's optimizer is the critic's kind, on the critic's learning-rate schedule)."""
+        """The world model: the dynamics part, then a reward model, a novelty part, a termination model and a policy
+        prior where PIP's arguments ask for them (the reward model's optimizer is the critic's kind, on the critic's
+        learning-rate schedule)."""
         parts: dict[str, dict[str, Any]] = {"dynamics": dict(model=dynamics, learning_rate=learning_rate, schedule=schedule)}
         if self.reward_model:
             optimizer = {"optimizer_class": self.policy.optimizer_class, "optimizer_kwargs": self.policy.optimizer_kwargs}
@@ -258,6 +275,8 @@ class PIP(ValueCriticAlgorithm):
             parts["novelty"] = dict(weight=self.intrinsic_reward, **self.intrinsic_reward_kwargs)
         if self.termination_model:
             parts["termination"] = {}
+        if self.policy_prior:
+            parts["policy_prior"] = dict(self.policy_prior_kwargs)
         return WorldModel.build(self.observation_space, self.action_space, parts).to(self.device)  # type: ignore[arg-type]
 
     def _setup_model(self) -> None:
@@ -332,7 +351,8 @@ class PIP(ValueCriticAlgorithm):
 
         # World model: a reward model learns from the same minibatches, the dynamics model from the replay buffer
         # (an online update, when one is due)
-        world_model.update(self.replay_buffer, batches, FitContext(self.num_timesteps, self.logger), clock)  # type: ignore[arg-type]
+        context = FitContext(self.num_timesteps, self.logger, policy_scores=self.policy.policy_scores)
+        world_model.update(self.replay_buffer, batches, context, clock)  # type: ignore[arg-type]
         clock.record(self.logger)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")

@@ -21,6 +21,7 @@ from sb3_pip.common.features import RBFFeaturesExtractor
 from sb3_pip.common.planners import BasePlanner, PlanResult, get_planner_class
 from sb3_pip.common.value_critic import ValueCritic, ValueCriticPolicy, make_value_critic
 from sb3_pip.common.world_model import Imagination, WorldModel
+from sb3_pip.common.world_model.policy_prior import unroll_actor
 
 ENSEMBLE_AGGREGATIONS = ("mean", "min", "mean_std")
 
@@ -45,6 +46,7 @@ class PIPPolicy(ValueCriticPolicy):
     ``v_n = r_hat_n`` (``n < N - 1``), ``v_{N-1} = r_hat_{N-1} + gamma V(s_N)`` with the planner's ``discount`` set to
     ``gamma`` (the reward part's ``discount``). With an ensemble dynamics model (``dynamics_is_ensemble``) each member
     unrolls the plan on its own and the per-step values are aggregated over the members (``ensemble_aggregation``).
+    With a policy prior in the world model, its plan (:meth:`prior_proposals`) is tried in every search.
 
     The world model is given at construction or, as :class:`~sb3_pip.PIP` does once SB3 has built the policy, by
     :meth:`set_world_model`; the planners are built with it.
@@ -261,6 +263,30 @@ class PIPPolicy(ValueCriticPolicy):
             return values
         return th.cat((values[..., :-1], values[..., -1:] + last_value.unsqueeze(-1)), dim=-1)
 
+    def model_step(self, obs: th.Tensor, action: th.Tensor) -> th.Tensor:
+        """One step of the dynamics model, ``(M, obs_dim), (M, act_dim) -> (M, obs_dim)``; an ensemble's members
+        averaged (the states a policy prior unrolls its actor through)."""
+        next_obs = self.dynamics(obs, action)
+        return next_obs.mean(dim=0) if self.dynamics_is_ensemble else next_obs
+
+    def policy_scores(self, obs: th.Tensor, actor: nn.Module) -> th.Tensor:
+        """The planner's score of the plan ``actor`` makes from each row of ``obs`` ``(B, obs_dim)``: the actor
+        unrolled closed-loop through :meth:`model_step` for a plan's length, its per-step values
+        (:meth:`step_values`) summed with the planner's discount, ``(B,)``. Differentiable (with a differentiable
+        dynamics model): what a policy prior learns to maximise."""
+        plans, states = unroll_actor(actor, self.model_step, obs, self.planner.plan_length)
+        values = self.step_values(self.planning_model.imagination_of(obs, plans, states))[:, 0]  # (B, N)
+        discounts = self.planner.discount ** th.arange(values.shape[-1], device=values.device, dtype=values.dtype)
+        return (values * discounts).sum(dim=-1)
+
+    def prior_proposals(self, obs: th.Tensor) -> th.Tensor | None:
+        """The policy prior's plans from ``obs`` ``(B, obs_dim)``, ``(B, 1, N, A)``, which every search tries; ``None``
+        without a prior, or before it has learned."""
+        prior = self.planning_model.policy_prior
+        if prior is None or not prior.is_active:
+            return None
+        return prior.propose(obs, self.model_step, self.planner.plan_length)
+
     def aggregate_members(self, values: th.Tensor) -> th.Tensor:
         """Combine per-step values of an ensemble's members ``(K, ...)`` into ``(...)`` (``ensemble_aggregation``)."""
         if self.ensemble_aggregation == "min":
@@ -347,7 +373,8 @@ class PIPPolicy(ValueCriticPolicy):
         with th.no_grad():
             explore = not deterministic
             objective = lambda plans: self.plan_values(obs, plans, explore)  # noqa: E731
-            result = planner.plan(objective, obs.shape[0], generator=generator, memory=memory)
+            proposals = self.prior_proposals(obs)
+            result = planner.plan(objective, obs.shape[0], generator=generator, memory=memory, proposals=proposals)
             self._check_plans(obs, result)
             if self.dynamics_is_ensemble:
                 self.last_disagreement = self.plan_disagreement(obs, result.best_plan.unsqueeze(1)).squeeze(1)

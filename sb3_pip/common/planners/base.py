@@ -75,14 +75,17 @@ class PlanResult:
 class PlanSeed(NamedTuple):
     """
     A seed of a search, one plan per batch row (a warm start): :meth:`BasePlanner.optimize` starts from ``plan`` in
-    the rows where ``valid`` is true.
+    the rows where ``valid`` is true. ``proposals`` are further plans of every row (a policy's), which take the
+    place of the last candidates of the first population (:meth:`BasePlanner.proposed`).
 
     :param plan: ``(B, N, A)`` or flattened ``(B, N * A)`` seed plans, inside the bounds
     :param valid: ``(B,)`` booleans, the rows to seed
+    :param proposals: ``(B, M, N, A)`` or ``(B, M, N * A)`` plans to try in the first population, or ``None``
     """
 
     plan: th.Tensor
     valid: th.Tensor
+    proposals: th.Tensor | None = None
 
 
 def as_bound(value: Any, name: str) -> np.ndarray:
@@ -186,7 +189,14 @@ class BasePlanner(ABC):
         """
 
     @th.no_grad()
-    def plan(self, objective: Objective, batch_size: int, generator: Generators = None, memory: bool = True) -> PlanResult:
+    def plan(
+        self,
+        objective: Objective,
+        batch_size: int,
+        generator: Generators = None,
+        memory: bool = True,
+        proposals: th.Tensor | None = None,
+    ) -> PlanResult:
         """
         Search the best plan for each of ``batch_size`` start states, from scratch (runs without autograd).
 
@@ -196,9 +206,35 @@ class BasePlanner(ABC):
         :param generator: source of all random numbers, on the planner's device (``None``: torch's global RNG; a
             sequence: one generator per row, :data:`Generators`)
         :param memory: whether a planner with memory uses it (this one has none)
+        :param proposals: ``(B, M, N, A)`` plans to try in the first population (a policy prior's; :meth:`proposed`),
+            or ``None``
         :return: the plans found
         """
-        return self.optimize(objective, self.check_batch_size(batch_size), generator)
+        batch = self.check_batch_size(batch_size)
+        return self.optimize(objective, batch, generator, init=self.with_proposals(None, batch, proposals))
+
+    def with_proposals(self, seed: PlanSeed | None, batch_size: int, proposals: th.Tensor | None) -> PlanSeed | None:
+        """``seed`` with ``proposals`` added (a seed of no valid row where there is no warm start); ``seed`` as it
+        is without proposals."""
+        if proposals is None:
+            return seed
+        if (
+            proposals.ndim != 4
+            or proposals.shape[0] != batch_size
+            or tuple(proposals.shape[2:])
+            != (
+                self.plan_length,
+                self.action_dim,
+            )
+        ):
+            raise ValueError(
+                f"`proposals` must have shape (B, M, {self.plan_length}, {self.action_dim}) with B = {batch_size}, "
+                f"got {tuple(proposals.shape)}."
+            )
+        if seed is None:
+            plan = th.zeros(batch_size, self.plan_dim, device=self.device, dtype=self.dtype)
+            seed = PlanSeed(plan, th.zeros(batch_size, dtype=th.bool, device=self.device))
+        return seed._replace(proposals=proposals.to(device=self.device, dtype=self.dtype))
 
     def set_schedules(self, **values: IntSchedule) -> None:
         """
@@ -318,6 +354,24 @@ class BasePlanner(ABC):
             return rows
         seed = init.plan.reshape(rows.shape[0], self.plan_dim).to(rows)
         return th.where(init.valid.to(device=rows.device, dtype=th.bool)[:, None], seed, rows)
+
+    def proposed(self, population: th.Tensor, init: PlanSeed | None) -> th.Tensor:
+        """
+        :param population: ``(B, P, D)`` flattened candidate plans of a first iteration
+        :param init: the seed of the search, whose ``proposals`` ``(B, M, ...)`` take the place of the last
+            ``min(M, P - 1)`` candidates (clipped to the bounds; the first candidate, which a warm start may hold,
+            stays); ``None`` or no proposals: ``population`` as it is
+        :return: the population with the proposals in
+        """
+        if init is None or init.proposals is None:
+            return population
+        batch, particles, dim = population.shape
+        n_proposed = min(init.proposals.shape[1], particles - 1)
+        if n_proposed <= 0:
+            return population
+        low, high = self.flat_bounds()
+        proposals = init.proposals.reshape(batch, -1, dim)[:, :n_proposed].to(population)
+        return th.cat((population[:, : particles - n_proposed], th.clamp(proposals, low, high)), dim=1)
 
     def score(self, objective: Objective, plans: th.Tensor) -> th.Tensor:
         """

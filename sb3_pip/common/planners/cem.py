@@ -137,7 +137,8 @@ class CEMPlanner(WarmStartPlanner):
             ``plans`` in place
         :param batch_size: number ``B`` of independent searches (start states / environments)
         :param generator: source of all random numbers, on the planner's device (``None``: torch's global RNG)
-        :param init: initial means (unused with ``n_iterations == 0``)
+        :param init: initial means, and proposals in place of the last samples of the first iteration (unused
+            with ``n_iterations == 0``)
         :return: the best sample seen; ``plans`` / ``values`` are the last population and its scores
         """
         batch = self.check_batch_size(batch_size)
@@ -155,8 +156,10 @@ class CEMPlanner(WarmStartPlanner):
         min_std = self.min_std * (high - low) / 2
         best_pos = mean.clone()
         best_val = th.full((batch,), -math.inf, device=self.device, dtype=self.dtype)
-        for _ in range(iterations):
+        for i in range(iterations):
             samples = self.gaussian_plans(mean, std, samples_n, generator)
+            if i == 0:
+                samples = self.proposed(samples, init)
             values = self.score(objective, samples)
             best_pos, best_val = self.keep_best(best_pos, best_val, samples, values)
             elites, _ = self.top_k(samples, values, elites_n)

@@ -118,7 +118,8 @@ class MPPIPlanner(WarmStartPlanner):
             ``plans`` in place
         :param batch_size: number ``B`` of independent searches (start states / environments)
         :param generator: source of all random numbers, on the planner's device (``None``: torch's global RNG)
-        :param init: initial means (unused with ``n_iterations == 0``)
+        :param init: initial means, and proposals in place of the last samples of the first iteration (unused
+            with ``n_iterations == 0``)
         :return: an elite of the last iteration drawn by weight as ``best_plan``, the final mean as ``warm_plan``;
             ``plans`` / ``values`` are the last population and its scores
         """
@@ -133,8 +134,10 @@ class MPPIPlanner(WarmStartPlanner):
         min_std, max_std = self.min_std * (high - low) / 2, self.max_std * (high - low) / 2
         mean = self.seeded(self.centre(batch), init)
         std = max_std.expand(batch, self.plan_dim).clone()
-        for _ in range(iterations):
+        for i in range(iterations):
             samples = self.gaussian_plans(mean, std, particles, generator)
+            if i == 0:
+                samples = self.proposed(samples, init)
             values = self.score(objective, samples)
             elites, elite_values = self.top_k(samples, values, elites_n)
             weights = self.elite_weights(elite_values)

@@ -127,7 +127,8 @@ class PSOPlanner(WarmStartPlanner):
             ``plans`` in place
         :param batch_size: number ``B`` of independent swarms (start states / environments)
         :param generator: source of all random numbers, on the planner's device (``None``: torch's global RNG)
-        :param init: seeds of particle 0 (unused with ``n_iterations == 0``)
+        :param init: seeds of particle 0, and proposals in place of the last particles (unused with
+            ``n_iterations == 0``)
         :return: the best personal best; ``plans`` / ``values`` are the personal bests and their scores
         """
         batch = self.check_batch_size(batch_size)
@@ -138,6 +139,7 @@ class PSOPlanner(WarmStartPlanner):
         position = self.uniform_plans(batch, particles, generator)
         if iterations > 0:
             position[:, 0] = self.seeded(position[:, 0], init)
+            position = self.proposed(position, init)
         if self.pyswarms_compatible:
             velocity = self.uniform((batch, particles, dim), generator)
         else:

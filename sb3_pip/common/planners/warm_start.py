@@ -55,7 +55,14 @@ class WarmStartPlanner(BasePlanner):
         self.warm_valid: th.Tensor | None = None
 
     @th.no_grad()
-    def plan(self, objective: Objective, batch_size: int, generator: Generators = None, memory: bool = True) -> PlanResult:
+    def plan(
+        self,
+        objective: Objective,
+        batch_size: int,
+        generator: Generators = None,
+        memory: bool = True,
+        proposals: th.Tensor | None = None,
+    ) -> PlanResult:
         """
         Search the best plan for each of ``batch_size`` start states, seeded from the memory (runs without autograd).
 
@@ -65,12 +72,15 @@ class WarmStartPlanner(BasePlanner):
         :param generator: source of all random numbers, on the planner's device (``None``: torch's global RNG; a
             sequence: one generator per row, :data:`~sb3_pip.common.planners.base.Generators`)
         :param memory: ``False``: a search from scratch that neither reads nor changes the memory
+        :param proposals: ``(B, M, N, A)`` plans to try in the first population besides the warm start (a policy
+            prior's; :meth:`~sb3_pip.common.planners.base.BasePlanner.proposed`), or ``None``
         :return: the plans found (see the optimiser's :meth:`optimize`)
         """
         batch = self.check_batch_size(batch_size)
         if not memory:
-            return self.optimize(objective, batch, generator)
-        result = self.optimize(objective, batch, generator, init=self.warm_seed(batch))
+            return self.optimize(objective, batch, generator, init=self.with_proposals(None, batch, proposals))
+        init = self.with_proposals(self.warm_seed(batch), batch, proposals)
+        result = self.optimize(objective, batch, generator, init=init)
         if self.warm_start:
             self.warm_plan = result.best_plan if result.warm_plan is None else result.warm_plan
         return result

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import torch as th
@@ -23,13 +24,25 @@ class FitContext:
     :param logger: the algorithm's logger (``train/...`` records)
     :param seed: the run's seed (``None``: none)
     :param verbose: 0 none, 1 info
+    :param policy_scores: the planner's score of the plan an actor makes, differentiable:
+        ``policy_scores(obs (B, obs_dim), actor) -> (B,)``, the actor unrolled closed-loop through the dynamics model
+        for a plan's length and scored as the planner scores plans (a policy prior learns to maximise it); ``None``
+        where the algorithm has none
     """
 
-    def __init__(self, num_timesteps: int, logger: Logger | None = None, seed: int | None = None, verbose: int = 0) -> None:
+    def __init__(
+        self,
+        num_timesteps: int,
+        logger: Logger | None = None,
+        seed: int | None = None,
+        verbose: int = 0,
+        policy_scores: Callable[[th.Tensor, nn.Module], th.Tensor] | None = None,
+    ) -> None:
         self.num_timesteps = num_timesteps
         self.logger = logger
         self.seed = seed
         self.verbose = verbose
+        self.policy_scores = policy_scores
 
     def record(self, key: str, value: Any) -> None:
         """Record ``value`` under ``key`` when there is a logger."""
@@ -39,8 +52,8 @@ class FitContext:
 
 class WorldModelPart(nn.Module):
     """
-    One learned (or given) piece of the world model: the dynamics model, a reward model, a novelty estimate, and
-    whatever comes next (a policy prior, a latent encoder, an ensemble value). A part is an ``nn.Module``, so its
+    One learned (or given) piece of the world model: the dynamics model, a reward model, a novelty estimate, a
+    policy prior, and whatever comes next (a latent encoder, an ensemble value). A part is an ``nn.Module``, so its
     weights and buffers travel in the policy's state dict; its optimizers are listed by :meth:`optimizers`, so the
     algorithm saves them with the model.
 

@@ -15,6 +15,7 @@ from sb3_pip.common.timing import PhaseClock
 from sb3_pip.common.world_model.base import FitContext, WorldModelPart
 from sb3_pip.common.world_model.dynamics import DynamicsPart
 from sb3_pip.common.world_model.novelty import NoveltyPart
+from sb3_pip.common.world_model.policy_prior import PolicyPriorPart
 from sb3_pip.common.world_model.registry import get_part_class
 from sb3_pip.common.world_model.reward import RewardPart
 from sb3_pip.common.world_model.termination import TerminationPart
@@ -131,6 +132,11 @@ class WorldModel(nn.Module):
         """The termination part, or ``None``."""
         return self.part(TerminationPart.name)  # type: ignore[return-value]
 
+    @property
+    def policy_prior(self) -> PolicyPriorPart | None:
+        """The policy-prior part, or ``None``."""
+        return self.part(PolicyPriorPart.name)  # type: ignore[return-value]
+
     def optimizers(self) -> dict[str, th.optim.Optimizer]:
         """Every part's optimizers, named ``<part>.<optimizer>``."""
         return {f"{name}.{key}": opt for name, part in self.parts.items() for key, opt in part.optimizers().items()}
@@ -143,7 +149,12 @@ class WorldModel(nn.Module):
 
     def imagine(self, obs: th.Tensor, plans: th.Tensor) -> Imagination:
         """Unroll ``plans`` ``(B, P, N, A)`` from ``obs`` ``(B, obs_dim)`` (see :class:`Imagination`)."""
-        states = self.dynamics.imagine(obs, plans)
+        return self.imagination_of(obs, plans, self.dynamics.imagine(obs, plans))
+
+    def imagination_of(self, obs: th.Tensor, plans: th.Tensor, states: th.Tensor) -> Imagination:
+        """What the world model predicts along ``plans`` ``(B, P, N, A)`` from ``obs`` ``(B, obs_dim)``, given the
+        states ``(*K, B, P, N, obs_dim)`` they lead to (from :meth:`imagine`, or a closed-loop unroll of a policy):
+        the rewards and terminations of the other parts."""
         rewards = None
         if self.reward is not None:
             start = obs[:, None, None, :].expand(*states.shape[:-2], 1, obs.shape[-1])  # s_0 of every plan
