@@ -156,3 +156,21 @@ def test_without_the_prior_a_run_is_unchanged():
     model = PIP("MlpPolicy", "Pendulum-v1", seed=0, **SMALL)
     assert model.world_model.policy_prior is None
     assert model.policy.prior_proposals(th.zeros(1, 3)) is None
+
+
+def test_the_prior_proposes_its_plan_and_draws_around_it():
+    kwargs = dict(n_proposals=4, proposal_noise=0.5, net_arch=(16,))
+    model = PIP("MlpPolicy", "Pendulum-v1", seed=0, policy_prior=True, policy_prior_kwargs=kwargs, **SMALL).learn(200)
+    policy, prior = model.policy, model.world_model.policy_prior
+    obs = th.as_tensor(np.stack([model.env.observation_space.sample() for _ in range(3)]))
+    generators = policy.row_generators(obs)
+    proposals = policy.prior_proposals(obs, policy.eval_planner, generators)
+    assert proposals.shape == (3, 4, policy.planner.plan_length, 1)
+    assert th.equal(proposals[:, 0], prior.propose(obs, policy.model_step, policy.planner.plan_length)[:, 0])
+    assert (proposals[:, 1:] != proposals[:, :1]).any() and (proposals.abs() <= 2.0).all()
+    # drawn from the per-row generators of deterministic planning: the same observation, the same proposals
+    assert th.equal(policy.prior_proposals(obs, policy.eval_planner, policy.row_generators(obs)), proposals)
+    row = obs[1].numpy()
+    assert np.array_equal(model.predict(row, deterministic=True)[0], model.predict(row, deterministic=True)[0])
+    with pytest.raises(ValueError, match="n_proposals"):
+        PIP("MlpPolicy", "Pendulum-v1", policy_prior=True, policy_prior_kwargs=dict(n_proposals=0))

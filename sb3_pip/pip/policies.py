@@ -18,7 +18,7 @@ from torch import nn
 
 from sb3_pip.common.checks import build_with, check_int_arg, check_kwargs, check_layers
 from sb3_pip.common.features import RBFFeaturesExtractor
-from sb3_pip.common.planners import BasePlanner, PlanResult, get_planner_class
+from sb3_pip.common.planners import BasePlanner, Generators, PlanResult, get_planner_class
 from sb3_pip.common.value_critic import ValueCritic, ValueCriticPolicy, make_value_critic
 from sb3_pip.common.world_model import Imagination, WorldModel
 from sb3_pip.common.world_model.policy_prior import unroll_actor
@@ -279,13 +279,24 @@ class PIPPolicy(ValueCriticPolicy):
         discounts = self.planner.discount ** th.arange(values.shape[-1], device=values.device, dtype=values.dtype)
         return (values * discounts).sum(dim=-1)
 
-    def prior_proposals(self, obs: th.Tensor) -> th.Tensor | None:
-        """The policy prior's plans from ``obs`` ``(B, obs_dim)``, ``(B, 1, N, A)``, which every search tries; ``None``
-        without a prior, or before it has learned."""
+    def prior_proposals(
+        self, obs: th.Tensor, planner: BasePlanner | None = None, generator: Generators = None
+    ) -> th.Tensor | None:
+        """The policy prior's plans from ``obs`` ``(B, obs_dim)``, which every search tries: ``(B, M, N, A)``, the
+        prior's own plan first, then ``M - 1`` Gaussian draws around it (the prior's ``n_proposals`` and
+        ``proposal_noise``), drawn by ``planner`` (default: the exploring one) from ``generator``; ``None`` without a
+        prior, or before it has learned."""
         prior = self.planning_model.policy_prior
         if prior is None or not prior.is_active:
             return None
-        return prior.propose(obs, self.model_step, self.planner.plan_length)
+        planner = self.planner if planner is None else planner
+        plans = prior.propose(obs, self.model_step, planner.plan_length)
+        if prior.n_proposals == 1:
+            return plans
+        batch, (low, high) = obs.shape[0], planner.flat_bounds()
+        std = (prior.proposal_noise * (high - low) / 2).expand(batch, planner.plan_dim)
+        draws = planner.gaussian_plans(plans.reshape(batch, planner.plan_dim).to(std), std, prior.n_proposals, generator)
+        return draws.reshape(batch, prior.n_proposals, planner.plan_length, planner.action_dim)
 
     def aggregate_members(self, values: th.Tensor) -> th.Tensor:
         """Combine per-step values of an ensemble's members ``(K, ...)`` into ``(...)`` (``ensemble_aggregation``)."""
@@ -373,7 +384,7 @@ class PIPPolicy(ValueCriticPolicy):
         with th.no_grad():
             explore = not deterministic
             objective = lambda plans: self.plan_values(obs, plans, explore)  # noqa: E731
-            proposals = self.prior_proposals(obs)
+            proposals = self.prior_proposals(obs, planner, generator)
             result = planner.plan(objective, obs.shape[0], generator=generator, memory=memory, proposals=proposals)
             self._check_plans(obs, result)
             if self.dynamics_is_ensemble:

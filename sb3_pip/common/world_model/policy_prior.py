@@ -17,7 +17,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch import nn
 
 from sb3_pip.common.box_scaling import box_scaling
-from sb3_pip.common.checks import check_layers, check_real
+from sb3_pip.common.checks import check_int_arg, check_layers, check_real
 from sb3_pip.common.world_model.base import FitContext, WorldModelPart
 
 __all__ = ["PolicyPriorPart", "PriorActor", "unroll_actor"]
@@ -91,6 +91,9 @@ class PolicyPriorPart(WorldModelPart):
     :param action_space: the action space
     :param learning_rate: Adam learning rate, > 0
     :param net_arch: hidden layer sizes of :class:`PriorActor`
+    :param n_proposals: plans the prior proposes to each search, >= 1: its own plan, and ``n_proposals - 1`` draws
+        around it (Gaussian, clipped to the bounds)
+    :param proposal_noise: the standard deviation of those draws, as a fraction of the action range's half-width, >= 0
     """
 
     name = "policy_prior"
@@ -101,9 +104,13 @@ class PolicyPriorPart(WorldModelPart):
         action_space: spaces.Box,
         learning_rate: float = 3e-4,
         net_arch: list[int] | tuple[int, ...] = (256, 256),
+        n_proposals: int = 1,
+        proposal_noise: float = 0.2,
     ) -> None:
         super().__init__(observation_space, action_space)
         self.learning_rate = check_real(learning_rate, "policy_prior_kwargs learning_rate", 0.0, low_open=True)
+        self.n_proposals = check_int_arg(n_proposals, "policy_prior_kwargs n_proposals", 1)
+        self.proposal_noise = check_real(proposal_noise, "policy_prior_kwargs proposal_noise", 0.0)
         with th.random.fork_rng(devices=[]):  # drawn from the global stream, which is then as it was
             self.actor = PriorActor(observation_space, action_space, net_arch)
         #: Adam steps taken so far (0: the prior proposes nothing yet)
@@ -157,4 +164,4 @@ class PolicyPriorPart(WorldModelPart):
         return {"optimizer": self.optimizer}
 
     def extra_repr(self) -> str:
-        return f"learning_rate={self.learning_rate}"
+        return f"learning_rate={self.learning_rate}, n_proposals={self.n_proposals}, proposal_noise={self.proposal_noise}"
