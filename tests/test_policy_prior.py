@@ -151,8 +151,8 @@ def test_the_prior_needs_a_model_with_a_gradient():
         PIP("MlpPolicy", "Pendulum-v1", policy_prior="yes")
 
 
-def test_without_the_prior_a_run_is_unchanged():
-    """The prior is off by default: the world model has no such part, and the planners get no proposals."""
+def test_the_prior_is_off_by_default():
+    """Without ``policy_prior=True`` the world model has no such part, and the planners get no proposals."""
     model = PIP("MlpPolicy", "Pendulum-v1", seed=0, **SMALL)
     assert model.world_model.policy_prior is None
     assert model.policy.prior_proposals(th.zeros(1, 3)) is None

@@ -91,7 +91,8 @@ class PIP(ValueCriticAlgorithm):
         (``train/policy_prior_score``; :class:`~sb3_pip.common.world_model.policy_prior.PolicyPriorPart`). Needs a
         learned dynamics model. ``False`` (default): off
     :param policy_prior_kwargs: keyword arguments of
-        :class:`~sb3_pip.common.world_model.policy_prior.PolicyPriorPart` (``learning_rate``, ``net_arch``)
+        :class:`~sb3_pip.common.world_model.policy_prior.PolicyPriorPart` (``learning_rate``, ``net_arch``,
+        ``n_proposals``, ``proposal_noise``)
     :param action_noise: optional extra noise on the planned actions (exploration comes from the planner)
     :param replay_buffer_class: replay buffer class (``None``: SB3's ``ReplayBuffer``)
     :param replay_buffer_kwargs: its keyword arguments

@@ -276,8 +276,7 @@ class PIPPolicy(ValueCriticPolicy):
         dynamics model): what a policy prior learns to maximise."""
         plans, states = unroll_actor(actor, self.model_step, obs, self.planner.plan_length)
         values = self.step_values(self.planning_model.imagination_of(obs, plans, states))[:, 0]  # (B, N)
-        discounts = self.planner.discount ** th.arange(values.shape[-1], device=values.device, dtype=values.dtype)
-        return (values * discounts).sum(dim=-1)
+        return self.planner.discounted_sum(values)
 
     def prior_proposals(
         self, obs: th.Tensor, planner: BasePlanner | None = None, generator: Generators = None

@@ -218,15 +218,8 @@ class BasePlanner(ABC):
         is without proposals."""
         if proposals is None:
             return seed
-        if (
-            proposals.ndim != 4
-            or proposals.shape[0] != batch_size
-            or tuple(proposals.shape[2:])
-            != (
-                self.plan_length,
-                self.action_dim,
-            )
-        ):
+        expected = (batch_size, self.plan_length, self.action_dim)
+        if proposals.ndim != 4 or (proposals.shape[0], *proposals.shape[2:]) != expected:
             raise ValueError(
                 f"`proposals` must have shape (B, M, {self.plan_length}, {self.action_dim}) with B = {batch_size}, "
                 f"got {tuple(proposals.shape)}."
@@ -389,10 +382,14 @@ class BasePlanner(ABC):
             raise ValueError(
                 f"The objective must return per-step values of shape (B, P, N) = {expected}, got {tuple(values.shape)}."
             )
-        values = values.to(device=self.device, dtype=self.dtype)
-        weights = self.discount ** th.arange(self.plan_length, device=self.device, dtype=self.dtype)
-        scores = (values * weights).sum(dim=-1)
+        scores = self.discounted_sum(values.to(device=self.device, dtype=self.dtype))
         return th.where(th.isnan(scores), th.full_like(scores, -math.inf), scores)
+
+    def discounted_sum(self, values: th.Tensor) -> th.Tensor:
+        """``sum_n discount**n * values[..., n]`` of per-step values ``(..., N)``: ``(...)`` (differentiable; the
+        score of :meth:`score` before NaN becomes ``-inf``)."""
+        weights = self.discount ** th.arange(values.shape[-1], device=values.device, dtype=values.dtype)
+        return (values * weights).sum(dim=-1)
 
     @staticmethod
     def top_k(plans: th.Tensor, values: th.Tensor, k: int) -> tuple[th.Tensor, th.Tensor]:

@@ -139,7 +139,7 @@ class PolicyPriorPart(WorldModelPart):
         scores = []
         for replay_data in batches:
             score = context.policy_scores(replay_data.observations.float(), self.actor).mean()
-            value = float(score.item())
+            value = score.item()
             if not np.isfinite(value):
                 raise ValueError(
                     f"The policy prior's score is {value}: the critic or the world model returns non-finite values "
