@@ -103,6 +103,7 @@ from sb3_pip.experiments.arguments import (
     make_launcher,
     positive,
 )
+from sb3_pip.experiments.hyperparams import has_section
 from sb3_pip.experiments.plots import finish_axes, new_figure, plot_groups, save_figure
 from sb3_pip.experiments.records import group
 from sb3_pip.experiments.stats import aggregate, first_reaching, first_return_reaching
@@ -297,14 +298,6 @@ def rl_zoo_file(algo: str) -> Path:
     import rl_zoo3
 
     return Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
-
-
-def has_section(path: Path, env_id: str) -> bool:
-    """Whether an rl-zoo configuration file has a section for ``env_id``."""
-    import yaml
-
-    with open(path, encoding="utf-8") as file:
-        return env_id in (yaml.safe_load(file) or {})
 
 
 def algo_config(algo: str, env_id: str, pip_conf: str | None = None) -> tuple[AlgoConfig | None, str | None]:

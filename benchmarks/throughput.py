@@ -52,13 +52,10 @@ CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 def section_or_defaults(algo: str, task: str, pip_conf: str | None = None) -> str | None:
     """The project's configuration file of ``algo`` (for PIP ``pip_conf`` where given) when it has a section for
     ``task``, else ``None`` (defaults)."""
-    import yaml
+    from sb3_pip.experiments.hyperparams import has_section
 
     path = Path(pip_conf) if algo == "pip" and pip_conf is not None else CONFIGS / f"{algo}.yml"
-    if not path.exists():
-        return None
-    with open(path, encoding="utf-8") as file:
-        return str(path) if task in (yaml.safe_load(file) or {}) else None
+    return str(path) if path.exists() and has_section(path, task) else None
 
 
 def build(algo: str, task: str, seed: int = 0, pip_conf: str | None = None, **hyperparams: Any) -> Any:

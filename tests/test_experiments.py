@@ -14,7 +14,7 @@ import sb3_pip  # noqa: F401  (registers the environments)
 from sb3_pip.experiments import AlgoConfig, LocalLauncher, RunResult, RunSpec, execute, plan, run
 from sb3_pip.experiments.envs import eval_env_kwargs, max_episode_steps
 from sb3_pip.experiments.evaluation import EVAL_SEED, evaluate, evaluate_episodes, make_eval_env
-from sb3_pip.experiments.hyperparams import make_action_noise, model_kwargs, parse_schedule, read_section
+from sb3_pip.experiments.hyperparams import has_section, make_action_noise, model_kwargs, parse_schedule, read_section
 from sb3_pip.experiments.stats import (
     aggregate,
     bootstrap_ci,
@@ -129,6 +129,13 @@ def test_model_kwargs_of_the_bundled_configurations():
         model_kwargs({"normalize": True}, space)
     with pytest.raises(KeyError, match="no section for Pendulum-v1"):
         read_section(config_path("pip"), "Pendulum-v1")
+
+
+def test_has_section_reads_the_sections_of_a_file(tmp_path):
+    assert has_section(config_path("pip"), GRID) and not has_section(config_path("pip"), "Pendulum-v1")
+    empty = tmp_path / "empty.yml"
+    empty.write_text("")
+    assert not has_section(empty, GRID)  # an empty file has no section
 
 
 # --- evaluation ---------------------------------------------------------------------------------------------------------

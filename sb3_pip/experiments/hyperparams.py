@@ -32,6 +32,19 @@ ENV_KEYS = ("n_envs", "normalize", "normalize_kwargs", "frame_stack", "env_wrapp
 SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "delta_std")
 
 
+def has_section(path: str | Path, env_id: str) -> bool:
+    """
+    Whether an rl-zoo configuration file has a section for ``env_id``.
+
+    :param path: a YAML file with one mapping per environment id
+    :param env_id: the section looked for
+    """
+    import yaml
+
+    with open(path, encoding="utf-8") as file:
+        return env_id in (yaml.safe_load(file) or {})
+
+
 def read_section(path: str | Path, env_id: str) -> dict[str, Any]:
     """
     The section of ``env_id`` in an rl-zoo configuration file, as written.
