@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_pip import PIP
-from sb3_pip.common.world_model.novelty import RNDNovelty, add_intrinsic_reward
+from sb3_pip.common.world_model.novelty import NoveltyPart, RNDNovelty, add_intrinsic_reward
 from tests.algorithms import quick_model
 
 
@@ -69,6 +70,51 @@ def test_the_intrinsic_reward_is_the_weighted_novelty_of_the_next_observation():
     th.testing.assert_close(out.observations, batch.observations)
 
 
+def minibatch(rewards: list[float]) -> ReplayBufferSamples:
+    n = len(rewards)
+    obs = th.zeros(n, 2)
+    return ReplayBufferSamples(obs, th.zeros(n, 1), obs, th.zeros(n, 1), th.tensor(rewards).reshape(n, 1))
+
+
+def test_the_faded_weight_is_full_until_a_positive_reward_and_then_halves_every_half_life():
+    box = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    part = NoveltyPart(box, spaces.Box(-1.0, 1.0, (1,), np.float32), weight=2.0, fade_half_life=4)
+    for _ in range(10):  # no reward, and negative ones (an action cost), leave it whole
+        part.shape_batch(minibatch([0.0, -0.5, 0.0]))
+        assert part.current_weight == 2.0
+    part.shape_batch(minibatch([0.0, 0.25, -1.0]))  # the first positive reward
+    assert part.current_weight == 2.0
+    for _ in range(4):
+        part.shape_batch(minibatch([0.0, 0.0, 0.0]))  # it fades whatever the batches hold from now on
+    assert part.current_weight == pytest.approx(1.0)
+    for _ in range(4):
+        part.shape_batch(minibatch([1.0, 0.0, 0.0]))
+    assert part.current_weight == pytest.approx(0.5)
+    # the bonus the critic gets is the faded weight's
+    batch = minibatch([0.0, 0.0, 0.0])
+    weight, expected = part.current_weight * 0.5 ** (1 / 4), part.rnd(batch.next_observations)
+    th.testing.assert_close(part.shape_batch(batch).rewards, weight * expected.reshape(3, 1))
+    # its clock is in the state dict
+    copy = NoveltyPart(box, spaces.Box(-1.0, 1.0, (1,), np.float32), weight=2.0, fade_half_life=4)
+    copy.load_state_dict(part.state_dict())
+    assert copy.current_weight == part.current_weight
+    never = NoveltyPart(box, spaces.Box(-1.0, 1.0, (1,), np.float32), weight=2.0)
+    never.shape_batch(minibatch([1.0]))
+    assert never.current_weight == 2.0 and "batches_since_reward" not in never.state_dict()
+
+
+def test_pip_fades_its_intrinsic_reward_after_the_goal_and_a_load_goes_on_fading(tmp_path):
+    model = quick_model(PIP, intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(fade_half_life=10))
+    novelty = model.world_model.novelty
+    novelty.batches_since_reward.fill_(20)  # as if the goal had been reached 20 minibatches ago
+    model.learn(45)
+    assert novelty.current_weight < 0.25 and int(novelty.batches_since_reward) > 20
+    model.save(tmp_path / "m")
+    loaded = PIP.load(tmp_path / "m", env=model.get_env())
+    assert loaded.world_model.novelty.current_weight == novelty.current_weight
+    assert loaded.intrinsic_reward_kwargs == dict(fade_half_life=10)
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -79,6 +125,8 @@ def test_the_intrinsic_reward_is_the_weighted_novelty_of_the_next_observation():
         (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(net_arch=[0])), "intrinsic_reward_kwargs net_arch"),
         (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(max_novelty=0)), "intrinsic_reward_kwargs max_novelty"),
         (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs="big"), "intrinsic_reward_kwargs"),
+        (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(fade_half_life=0)), "fade_half_life"),
+        (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(fade_half_life=2.5)), "fade_half_life"),
         (dict(intrinsic_reward=1.0, n_steps=3), "n_steps=3"),
     ],
 )

@@ -79,7 +79,9 @@ class PIP(ValueCriticAlgorithm):
         reward plus this times the novelty of its next observation (random network distillation,
         :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`, about 1 on familiar states, at most 5), so the values of
         unexplored states rise and plans head there; the reward model learns the environment's rewards only. ``0``: off
-    :param intrinsic_reward_kwargs: keyword arguments of :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`
+    :param intrinsic_reward_kwargs: keyword arguments of :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`,
+        and ``fade_half_life``: once the critic learned from a positive reward, the intrinsic reward's weight halves
+        every this many critic minibatches (``train/intrinsic_weight``; default: it never fades)
     :param termination_model: learn which states end an episode (a fall, a goal; not a time limit) and the reward of
         that last step, from the terminations in the replay buffer (``train/termination_loss``), and score plans as if
         nothing follows such a state (:class:`~sb3_pip.common.world_model.termination.TerminationPart`). It does

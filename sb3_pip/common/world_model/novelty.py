@@ -15,7 +15,7 @@ from torch import nn
 
 from sb3_pip.common.checks import build_with, check_int_arg, check_layers, check_real
 from sb3_pip.common.value_critic import optimizer_step
-from sb3_pip.common.world_model.base import WorldModelPart
+from sb3_pip.common.world_model.base import FitContext, WorldModelPart
 
 __all__ = ["NoveltyPart", "RNDNovelty", "add_intrinsic_reward"]
 
@@ -141,28 +141,62 @@ class NoveltyPart(WorldModelPart):
     next observation to the critic's rewards, and the predictor takes its step on that same minibatch (the novelty of
     a batch is the predictor's before it learns from the batch, as in random network distillation).
 
+    With ``fade_half_life`` the intrinsic reward is for finding the task's reward: it keeps its full weight until
+    the critic first learns from a transition whose reward is positive, and from then on its weight halves every
+    ``fade_half_life`` critic minibatches, so exploring gives way to the reward it found. The step of that first
+    reward and the minibatches since are in the state dict (:attr:`current_weight` goes on after a load).
+
     :param observation_space: the observation space the policy sees
     :param action_space: the action space
     :param weight: the intrinsic reward's weight, > 0 (PIP's ``intrinsic_reward``)
+    :param fade_half_life: critic minibatches over which the weight halves once a positive reward was learned
+        from, >= 1; ``None``: the weight never fades
     :param rnd_kwargs: keyword arguments of :class:`RNDNovelty` (PIP's ``intrinsic_reward_kwargs``)
     """
 
     name = "novelty"
 
     def __init__(
-        self, observation_space: spaces.Box, action_space: spaces.Box, weight: float = 1.0, **rnd_kwargs: Any
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        weight: float = 1.0,
+        fade_half_life: int | None = None,
+        **rnd_kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space)
         obs_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
         self.rnd = build_with(RNDNovelty, "intrinsic_reward_kwargs", obs_dim, **rnd_kwargs)
         self.weight = float(weight)
+        self.fade_half_life = None
+        if fade_half_life is not None:
+            self.fade_half_life = check_int_arg(fade_half_life, "intrinsic_reward_kwargs fade_half_life", 1)
+            # minibatches since the first one with a positive reward; -1: none yet
+            self.register_buffer("batches_since_reward", th.tensor(-1, dtype=th.long))
+
+    @property
+    def current_weight(self) -> float:
+        """The intrinsic reward's weight now: ``weight``, halved every ``fade_half_life`` minibatches once a positive
+        reward was learned from."""
+        if self.fade_half_life is None or int(self.batches_since_reward) < 0:
+            return self.weight
+        return self.weight * 0.5 ** (int(self.batches_since_reward) / self.fade_half_life)
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """The novelty of each observation (:meth:`RNDNovelty.forward`)."""
         return self.rnd(obs)
 
     def shape_batch(self, replay_data: ReplayBufferSamples) -> ReplayBufferSamples:
-        return add_intrinsic_reward(replay_data, self.rnd, self.weight)
+        if self.fade_half_life is not None:
+            if int(self.batches_since_reward) >= 0:
+                self.batches_since_reward += 1
+            elif bool((replay_data.rewards > 0).any()):
+                self.batches_since_reward.fill_(0)
+        return add_intrinsic_reward(replay_data, self.rnd, self.current_weight)
+
+    def fit_batches(self, batches: list[ReplayBufferSamples], context: FitContext) -> None:
+        if self.fade_half_life is not None:
+            context.record("train/intrinsic_weight", self.current_weight)
 
     def optimizers(self) -> dict[str, th.optim.Optimizer]:
         return {"optimizer": self.rnd.optimizer}
