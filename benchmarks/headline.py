@@ -8,6 +8,10 @@ episode of the first reward, or ``None`` if training never found one; how many t
 seconds) and a summary:
 
     python benchmarks/headline.py --seeds 0 1 2 3 4
+
+``--pip-kwargs`` (a JSON object) changes PIP's arguments, to measure a candidate default on the same call:
+
+    python benchmarks/headline.py --seeds 0 1 2 --pip-kwargs '{"intrinsic_reward": 1.0}'
 """
 
 from __future__ import annotations
@@ -17,6 +21,8 @@ import json
 import time
 
 import numpy as np
+
+from sb3_pip.experiments.arguments import json_object
 
 
 def reward_tracker():
@@ -63,11 +69,12 @@ def swing_up_success(model, starts: int) -> list[bool]:
     return results
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--starts", type=int, default=16)
-    args = parser.parse_args()
+    parser.add_argument("--pip-kwargs", type=json_object, default={}, metavar="JSON", help="PIP arguments (JSON object)")
+    args = parser.parse_args(argv)
     import sparse_envs  # noqa: F401
 
     from sb3_pip import PIP
@@ -76,11 +83,12 @@ def main() -> None:
     for seed in args.seeds:
         start = time.perf_counter()
         tracker = reward_tracker()
-        model = PIP("SparsePendulum-v0", seed=seed).learn(callback=tracker)
+        model = PIP("SparsePendulum-v0", seed=seed, **args.pip_kwargs).learn(callback=tracker)
         successes = swing_up_success(model, args.starts)
         rates.append(float(np.mean(successes)))
         record = dict(
             seed=seed,
+            pip_kwargs=args.pip_kwargs,
             success_rate=rates[-1],
             successes=successes,
             first_reward_step=tracker.first_step,

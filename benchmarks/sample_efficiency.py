@@ -56,7 +56,6 @@ torch thread (``--threads`` sets the count; ``--keep-models`` saves each trained
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -69,6 +68,7 @@ from sb3_pip.experiments.arguments import (
     add_output_arguments,
     add_run_arguments,
     episodes_per_env,
+    json_object,
     key_value,
     make_launcher,
 )
@@ -279,7 +279,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--pip-kwargs",
-        type=json.loads,
+        type=json_object,
         default=None,
         metavar="JSON",
         help="a JSON object of PIP arguments overriding the shipped defaults of pip-learned and pip-perfect, "

@@ -232,3 +232,36 @@ def test_the_headline_benchmark_records_the_first_reward_of_training():
     SAC("MlpPolicy", PaysFromTheSecondEpisode(), learning_starts=100, seed=0).learn(20, callback=tracker)
     assert (tracker.first_step, tracker.first_episode) == (6, 2)
     assert (tracker.episodes, tracker.rewarded_episodes) == (5, 4)
+
+
+def test_json_object_arguments_take_objects_only():
+    """``--pip-kwargs`` of the benchmarks: a JSON object, and a clear argparse error for anything else."""
+    import argparse
+
+    from sb3_pip.experiments.arguments import json_object
+
+    assert json_object('{"intrinsic_reward": 1.0, "intrinsic_reward_kwargs": {"fade_half_life": 2000}}') == {
+        "intrinsic_reward": 1.0,
+        "intrinsic_reward_kwargs": {"fade_half_life": 2000},
+    }
+    with pytest.raises(argparse.ArgumentTypeError, match="JSON object"):
+        json_object("[1, 2]")
+    with pytest.raises(argparse.ArgumentTypeError, match="JSON object"):
+        json_object("gamma=0.99")
+
+
+def test_the_headline_benchmark_takes_pip_arguments(capsys, monkeypatch):
+    """``--pip-kwargs`` reaches the headline call, and its records say which arguments they ran with."""
+    import sb3_pip
+
+    spec = importlib.util.spec_from_file_location("headline", SCRIPT.with_name("headline.py"))
+    headline = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(headline)
+    planner = '{"n_particles": 4, "n_iterations": 1, "n_neighbors": 2, "plan_length": 2}'
+    kwargs = f'{{"learning_starts": 50, "policy_kwargs": {{"planner_kwargs": {planner}}}}}'
+    learn = sb3_pip.PIP.learn  # learn()'s default budget is 10,000 steps: 120 here
+    monkeypatch.setattr(sb3_pip.PIP, "learn", lambda self, total_timesteps=0, **kw: learn(self, 120, **kw))
+    headline.main(["--seeds", "0", "--starts", "2", "--pip-kwargs", kwargs])
+    records = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert records[0]["pip_kwargs"]["learning_starts"] == 50 and len(records[0]["successes"]) == 2
+    assert records[0]["episodes"] == 1 and "summary" in records[-1]

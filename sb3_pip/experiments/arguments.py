@@ -28,6 +28,19 @@ def positive(kind: type) -> Callable[[str], Any]:
     return parse
 
 
+def json_object(text: str) -> dict[str, Any]:
+    """An argparse ``type``: a JSON object (keyword arguments), e.g. ``'{"gradient_steps": 1}'``."""
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"must be a JSON object, got {text!r} ({error})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object such as '{{\"gamma\": 0.99}}', got {text!r}")
+    return value
+
+
 def key_value(form: str) -> Callable[[str], tuple[str, str]]:
     """
     An argparse ``type``: ``KEY=VALUE``, both non-empty, as a pair of strings.
