@@ -295,8 +295,6 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = _parser()
     args = parser.parse_args(argv)
-    if args.pip_kwargs is not None and not isinstance(args.pip_kwargs, dict):
-        parser.error(f"--pip-kwargs must be a JSON object such as '{{\"gradient_steps\": 1}}', got {args.pip_kwargs!r}")
     for item in args.exclude:
         algo, _, env_id = item.partition("@")
         if algo not in ALGOS or env_id not in ENVS:

@@ -134,7 +134,7 @@ def test_first_return_reaching(sample_efficiency):
 def test_bad_pip_kwargs_are_refused(sample_efficiency, capsys):
     with pytest.raises(SystemExit):
         sample_efficiency.main(["--pip-kwargs", "[1, 2]"])
-    assert "--pip-kwargs must be a JSON object" in capsys.readouterr().err
+    assert "argument --pip-kwargs: must be a JSON object" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         sample_efficiency.main(["--eval-every", "0"])
     assert "--eval-every must be >= 1" in capsys.readouterr().err
