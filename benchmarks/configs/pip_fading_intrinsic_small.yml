@@ -1,9 +1,8 @@
 # A trial for the task suite (benchmarks/task_suite.py --pip-conf): PIP's defaults plus an intrinsic reward of 0.1 (the
 # novelty of each next state, random network distillation) that fades once the reward is found: it keeps its weight
 # until the critic first learns from a positive reward, then halves every 2,000 critic minibatches (about 2,000
-# agent steps). Tried where the defaults never find the reward (MountainCarContinuous-v0, hopper-stand), where a
-# lasting intrinsic reward of 1 made things worse (cartpole-swingup_sparse), where a lasting 0.1 helped
-# (pendulum-swingup), and on finger-turn_hard and walker-walk. The results are in docs/task_suite.md.
+# agent steps). The same tasks as pip_fading_intrinsic.yml's first six, with a tenth of its weight; run so far on
+# hopper-stand to the end (MountainCarContinuous-v0 was stopped at 8,000 steps). The results are in docs/task_suite.md.
 
 MountainCarContinuous-v0:
   n_timesteps: 20000

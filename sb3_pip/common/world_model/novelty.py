@@ -143,8 +143,8 @@ class NoveltyPart(WorldModelPart):
 
     With ``fade_half_life`` the intrinsic reward is for finding the task's reward: it keeps its full weight until
     the critic first learns from a transition whose reward is positive, and from then on its weight halves every
-    ``fade_half_life`` critic minibatches, so exploring gives way to the reward it found. The step of that first
-    reward and the minibatches since are in the state dict (:attr:`current_weight` goes on after a load).
+    ``fade_half_life`` critic minibatches, so exploring gives way to the reward it found. The count of minibatches
+    since that first reward is in the state dict (:attr:`current_weight` goes on after a load).
 
     :param observation_space: the observation space the policy sees
     :param action_space: the action space
