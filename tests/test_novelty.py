@@ -7,6 +7,7 @@ from gymnasium import spaces
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_pip import PIP
+from sb3_pip.common.n_step_buffer import StepwiseNStepReplayBuffer, StepwiseNStepSamples
 from sb3_pip.common.world_model.novelty import NoveltyPart, RNDNovelty, add_intrinsic_reward
 from tests.algorithms import quick_model
 
@@ -70,6 +71,39 @@ def test_the_intrinsic_reward_is_the_weighted_novelty_of_the_next_observation():
     th.testing.assert_close(out.observations, batch.observations)
 
 
+def test_n_step_samples_add_each_steps_novelty_with_its_discount_and_train_on_the_first_step():
+    novelty, data = trained_novelty(steps=20)
+    steps = th.stack([data[:8] + 1.0, data[8:16] - 1.0, data[16:24]], dim=1)  # (batch, n_steps, obs)
+    discounts = th.tensor([[1.0, 0.9, 0.81]] * 6 + [[1.0, 0.0, 0.0]] * 2)  # the last two end after their first step
+    batch = StepwiseNStepSamples(
+        observations=data[:8], actions=th.zeros(8, 1), next_observations=steps[:, -1], dones=th.zeros(8, 1),
+        rewards=th.ones(8, 1), discounts=th.full((8, 1), 0.729), step_next_observations=steps, step_discounts=discounts,
+    )  # fmt: skip
+    expected = (novelty(steps) * discounts).sum(dim=1)  # the predictor's novelty before this batch
+    count = float(novelty.obs_count)
+    out = add_intrinsic_reward(batch, novelty, 0.5)
+    th.testing.assert_close(out.rewards, 1.0 + 0.5 * expected.reshape(8, 1))
+    assert float(novelty.obs_count) == count + 8  # it trained on the observations after the first step
+    assert isinstance(out, StepwiseNStepSamples) and out.step_discounts is discounts
+
+
+def test_n_step_samples_without_each_step_are_refused():
+    novelty, data = trained_novelty(steps=5)
+    batch = ReplayBufferSamples(
+        observations=data[:4], actions=th.zeros(4, 1), next_observations=data[4:8], dones=th.zeros(4, 1),
+        rewards=th.zeros(4, 1), discounts=th.full((4, 1), 0.9),
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="n_steps > 1 needs n-step samples that hold each step's next observation"):
+        add_intrinsic_reward(batch, novelty, 1.0)
+
+
+def test_pip_combines_it_with_n_step_returns():
+    model = quick_model(PIP, intrinsic_reward=1.0, n_steps=3)
+    assert isinstance(model.replay_buffer, StepwiseNStepReplayBuffer)
+    model.learn(60)
+    assert float(model.world_model.novelty.rnd.obs_count) > 0
+
+
 def minibatch(rewards: list[float]) -> ReplayBufferSamples:
     n = len(rewards)
     obs = th.zeros(n, 2)
@@ -127,7 +161,6 @@ def test_pip_fades_its_intrinsic_reward_after_the_goal_and_a_load_goes_on_fading
         (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs="big"), "intrinsic_reward_kwargs"),
         (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(fade_half_life=0)), "fade_half_life"),
         (dict(intrinsic_reward=1.0, intrinsic_reward_kwargs=dict(fade_half_life=2.5)), "fade_half_life"),
-        (dict(intrinsic_reward=1.0, n_steps=3), "n_steps=3"),
     ],
 )
 def test_bad_intrinsic_reward_settings_are_named(kwargs, message):

@@ -54,6 +54,7 @@ from sb3_pip.common.finite_guard import VecFiniteGuard, guard_finite, non_finite
 from sb3_pip.common.flatten import VecFlattenObservation, flatten_dict_observations
 from sb3_pip.common.images import refuse_images
 from sb3_pip.common.model_files import ModelFiles
+from sb3_pip.common.n_step_buffer import StepwiseNStepReplayBuffer
 from sb3_pip.common.rollout_budget import ONE_STEP, RolloutBudget, collect_within_budget, episode_step_limit
 from sb3_pip.common.threads import torch_threads, with_torch_threads
 from sb3_pip.common.timing import PhaseClock
@@ -217,9 +218,35 @@ class ValueCriticAlgorithm(ModelFiles):
         """SB3's set-up; the policy learns the ``Dict`` space observations are flattened from, to take them in
         ``predict``, and the statistics of a ``VecNormalize`` to invert (:mod:`~sb3_pip.common.coordinates`)."""
         check_normalizer_position(self.env, type(self).__name__)
+        stepwise = self._stepwise_n_step_buffer()
         super()._setup_model()
+        if stepwise:  # saved with the model, so that load() builds this kind again
+            self.replay_buffer_class = StepwiseNStepReplayBuffer
         self.policy.dict_observation_space = self.dict_observation_space  # type: ignore[union-attr]
         self._sync_coordinates()
+
+    def _stepwise_n_step_buffer(self) -> bool:
+        """With ``n_steps > 1`` and SB3's choice of buffer, the replay buffer is a
+        :class:`~sb3_pip.common.n_step_buffer.StepwiseNStepReplayBuffer` (SB3's n-step samples, plus each step's next
+        observation for the intrinsic reward), built here as SB3 would build its own; whether it was."""
+        if not (
+            self.n_steps > 1
+            and self.replay_buffer is None
+            and self.replay_buffer_class is None  # a load() builds the saved class itself
+            and isinstance(self.observation_space, spaces.Box)
+        ):
+            return False
+        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_steps": self.n_steps, "gamma": self.gamma}
+        self.replay_buffer = StepwiseNStepReplayBuffer(
+            self.buffer_size,
+            self.observation_space,
+            self.action_space,
+            device=self.device,
+            n_envs=self.n_envs,
+            optimize_memory_usage=self.optimize_memory_usage,
+            **self.replay_buffer_kwargs,
+        )
+        return True
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's; the policy then inverts the new environment's ``VecNormalize`` (if any)."""

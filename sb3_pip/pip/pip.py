@@ -78,7 +78,8 @@ class PIP(ValueCriticAlgorithm):
     :param intrinsic_reward: weight ``>= 0`` of an intrinsic reward for exploring: the critic learns each transition's
         reward plus this times the novelty of its next observation (random network distillation,
         :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`, about 1 on familiar states, at most 5), so the values of
-        unexplored states rise and plans head there; the reward model learns the environment's rewards only. ``0``: off
+        unexplored states rise and plans head there; the reward model learns the environment's rewards only. With
+        ``n_steps > 1`` the novelty after each of the n steps is added with that step's discount. ``0``: off
     :param intrinsic_reward_kwargs: keyword arguments of :class:`~sb3_pip.common.world_model.novelty.RNDNovelty`,
         and ``fade_half_life``: once the critic learned from a positive reward, the intrinsic reward's weight halves
         every this many critic minibatches (``train/intrinsic_weight``; default: it never fades)
@@ -236,15 +237,11 @@ class PIP(ValueCriticAlgorithm):
                 "policy_prior=True learns through the dynamics model's gradient, and the environment's perfect model "
                 "has none: use dynamics_model='learned' or 'ensemble', or set policy_prior=False."
             )
-        for setting, used in (
-            ("reward_model=True", self.reward_model),
-            (f"intrinsic_reward={self.intrinsic_reward}", self.intrinsic_reward),
-        ):
-            if used and self.n_steps > 1:
-                raise ValueError(
-                    f"{setting} works on one-step transitions, but with n_steps={self.n_steps} the replay samples hold "
-                    "n-step returns: set n_steps=1."
-                )
+        if self.reward_model and self.n_steps > 1:
+            raise ValueError(
+                f"reward_model=True works on one-step transitions, but with n_steps={self.n_steps} the replay samples "
+                "hold n-step returns: set n_steps=1."
+            )
 
     def _make_dynamics(self, model_kwargs: dict[str, Any]) -> nn.Module:
         """The dynamics model (:func:`~sb3_pip.common.dynamics.make_dynamics`); a model file's kind and arguments

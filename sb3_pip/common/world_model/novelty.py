@@ -129,9 +129,28 @@ class RNDNovelty(nn.Module):
 
 
 def add_intrinsic_reward(replay_data: ReplayBufferSamples, novelty: RNDNovelty, weight: float) -> ReplayBufferSamples:
-    """The minibatch with ``weight`` times the novelty of each next observation added to its reward (the novelty of
-    the predictor before this batch trains it, :meth:`RNDNovelty.update`)."""
-    bonus = novelty.update(replay_data.next_observations)
+    """
+    The minibatch with ``weight`` times the novelty of each next observation added to its reward (the novelty of the
+    predictor before this batch trains it, :meth:`RNDNovelty.update`). For n-step samples
+    (:class:`~sb3_pip.common.n_step_buffer.StepwiseNStepSamples`) the novelty after each of the n steps is added
+    with that step's discount, as the environment's rewards are summed, and the predictor trains on the observations
+    after the first step.
+
+    :raises ValueError: for n-step samples without each step's next observation (SB3's own ``NStepReplayBuffer``)
+    """
+    step_observations = getattr(replay_data, "step_next_observations", None)
+    if step_observations is None:
+        if getattr(replay_data, "discounts", None) is not None:
+            raise ValueError(
+                "intrinsic_reward with n_steps > 1 needs n-step samples that hold each step's next observation: leave "
+                "replay_buffer_class unset (PIP then uses sb3_pip.common.n_step_buffer.StepwiseNStepReplayBuffer), "
+                "or set n_steps=1."
+            )
+        bonus = novelty.update(replay_data.next_observations)
+    else:
+        later = novelty(step_observations[:, 1:])  # before the predictor's step on the first ones
+        per_step = th.cat([novelty.update(step_observations[:, 0]).unsqueeze(1), later], dim=1)
+        bonus = (per_step * replay_data.step_discounts).sum(dim=1)  # type: ignore[attr-defined]
     return replay_data._replace(rewards=replay_data.rewards + weight * bonus.reshape(replay_data.rewards.shape))
 
 
