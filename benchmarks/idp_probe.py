@@ -10,7 +10,11 @@ evaluation (steps, mean return, mean episode length, seconds so far):
     python benchmarks/idp_probe.py --model true --steps 3000 --eval-every 500 --eval-episodes 3
 
 ``--no-termination-model`` runs PIP without its termination model (``termination_model=False``), as PIP was before
-it had one.
+it had one. ``--pip-kwargs`` (a JSON object) changes PIP's other arguments, e.g. an ensemble that scores plans by its
+most pessimistic member:
+
+    python benchmarks/idp_probe.py \
+        --pip-kwargs '{"dynamics_model": "ensemble", "policy_kwargs": {"ensemble_aggregation": "min"}}'
 
 The measurements are in docs/task_suite.md.
 """
@@ -24,6 +28,8 @@ import time
 import numpy as np
 import torch as th
 from torch import nn
+
+from sb3_pip.experiments.arguments import json_object
 
 ENV_ID = "InvertedDoublePendulum-v5"
 
@@ -69,6 +75,7 @@ def main() -> None:
     parser.add_argument(
         "--no-termination-model", action="store_true", help="PIP without its termination model (termination_model=False)"
     )
+    parser.add_argument("--pip-kwargs", type=json_object, default={}, metavar="JSON", help="PIP arguments (JSON object)")
     args = parser.parse_args()
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -78,7 +85,10 @@ def main() -> None:
     env = make_vec_env(ENV_ID, seed=args.seed)
     dynamics = TrueModel() if args.model == "true" else "learned"
     termination_model = not args.no_termination_model
-    model = PIP("MlpPolicy", env, seed=args.seed, dynamics_model=dynamics, termination_model=termination_model)
+    kwargs = dict(dict(dynamics_model=dynamics, termination_model=termination_model), **args.pip_kwargs)
+    if args.model == "true" and "dynamics_model" in args.pip_kwargs:
+        parser.error("--model true is the dynamics model: leave dynamics_model out of --pip-kwargs")
+    model = PIP("MlpPolicy", env, seed=args.seed, **kwargs)
     start = time.perf_counter()
     while model.num_timesteps < args.steps:
         model.learn(args.eval_every, reset_num_timesteps=False)
@@ -88,6 +98,7 @@ def main() -> None:
             model=args.model,
             termination_model=termination_model,
             seed=args.seed,
+            pip_kwargs=args.pip_kwargs,
             steps=int(model.num_timesteps),
             mean_return=float(np.mean(returns)),
             mean_length=float(np.mean(lengths)),

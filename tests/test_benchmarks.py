@@ -188,17 +188,19 @@ def test_the_committed_runs_of_the_results_page_are_reused(sample_efficiency, tm
 @pytest.mark.slow
 def test_the_idp_probe_prints_one_record_per_evaluation():
     """benchmarks/idp_probe.py on InvertedDoublePendulum-v5 (Gymnasium MuJoCo), shortened: a JSON line per
-    evaluation, with PIP's termination model off as ``--no-termination-model`` asks."""
+    evaluation, with PIP's termination model off as ``--no-termination-model`` asks and the arguments of
+    ``--pip-kwargs`` in the record."""
     import subprocess
     import sys
 
     pytest.importorskip("mujoco")
     script = SCRIPT.with_name("idp_probe.py")
     arguments = ["--steps", "1010", "--eval-every", "1010", "--eval-episodes", "1", "--no-termination-model"]
+    arguments += ["--pip-kwargs", '{"gamma": 0.9}']
     out = subprocess.run([sys.executable, str(script), *arguments], check=True, capture_output=True, text=True).stdout
     records = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
     assert len(records) == 1 and records[0]["model"] == "learned" and records[0]["termination_model"] is False
-    assert records[0]["steps"] >= 1010 and records[0]["mean_length"] >= 1
+    assert records[0]["steps"] >= 1010 and records[0]["mean_length"] >= 1 and records[0]["pip_kwargs"] == {"gamma": 0.9}
 
 
 def test_the_headline_benchmark_records_the_first_reward_of_training():
