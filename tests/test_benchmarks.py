@@ -6,7 +6,9 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch as th
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "sample_efficiency.py"
 
@@ -267,3 +269,39 @@ def test_the_headline_benchmark_takes_pip_arguments(capsys, monkeypatch):
     records = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert records[0]["pip_kwargs"]["learning_starts"] == 50 and len(records[0]["successes"]) == 2
     assert records[0]["episodes"] == 1 and "summary" in records[-1]
+
+
+def load_model_error():
+    spec = importlib.util.spec_from_file_location("model_error", SCRIPT.with_name("model_error.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_model_error_benchmark_measures_the_learned_model_per_dimension():
+    """benchmarks/model_error.py on Pendulum-v1, shortened: errors per observation dimension, relative ones beside the
+    true change's spread, and k-step errors only from episodes that last k steps."""
+    arguments = ["--env", "Pendulum-v1", "--steps", "60", "--episodes", "3", "--horizon", "8", "--k", "1", "8", "9"]
+    arguments += ["--pip-kwargs", '{"learning_starts": 50, "dynamics_kwargs": {"epochs": 2}}']
+    result = load_model_error().main(arguments)
+    assert result["steps"] == 60 and result["transitions"] == 24
+    assert len(result["one_step_rmse"]) == len(result["true_change_std"]) == len(result["one_step_rmse_relative"]) == 3
+    assert all(r > 0 for r in result["one_step_rmse"])
+    relative = result["one_step_rmse"][0] / result["true_change_std"][0]
+    assert result["one_step_rmse_relative"][0] == pytest.approx(relative, rel=0.01)
+    assert result["k_step_rmse"]["1"]["episodes"] == 3
+    assert result["k_step_rmse"]["8"]["episodes"] == 3 and "9" not in result["k_step_rmse"]  # no episode lasts 9 steps
+
+
+def test_the_model_error_of_an_exact_model_is_zero():
+    """The errors are those of the model given: a model that knows each next observation scores 0."""
+    module = load_model_error()
+    runs = module.random_episodes("Pendulum-v1", episodes=2, horizon=3)
+    table = {step[0].tobytes() + step[1].tobytes(): step[2] for run in runs for step in run}
+
+    def exact(obs, actions):
+        rows = [table[o.numpy().tobytes() + a.numpy().tobytes()] for o, a in zip(obs, actions, strict=True)]
+        return th.as_tensor(np.stack(rows))
+
+    result = module.model_errors(exact, runs, [1, 3])
+    assert result["one_step_rmse"] == [0.0, 0.0, 0.0] and result["k_step_rmse"]["3"]["rmse"] == [0.0, 0.0, 0.0]
