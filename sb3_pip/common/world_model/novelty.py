@@ -128,7 +128,9 @@ class RNDNovelty(nn.Module):
         }
 
 
-def add_intrinsic_reward(replay_data: ReplayBufferSamples, novelty: RNDNovelty, weight: float) -> ReplayBufferSamples:
+def add_intrinsic_reward(
+    replay_data: ReplayBufferSamples, novelty: RNDNovelty, weight: float | th.Tensor
+) -> ReplayBufferSamples:
     """
     The minibatch with ``weight`` times the novelty of each next observation added to its reward (the novelty of the
     predictor before this batch trains it, :meth:`RNDNovelty.update`). For n-step samples
@@ -197,9 +199,15 @@ class NoveltyPart(WorldModelPart):
     def current_weight(self) -> float:
         """The intrinsic reward's weight now: ``weight``, halved every ``fade_half_life`` minibatches once a positive
         reward was learned from."""
-        if self.fade_half_life is None or int(self.batches_since_reward) < 0:
+        return float(self._weight())
+
+    def _weight(self) -> th.Tensor | float:
+        """:attr:`current_weight`, as a tensor on the part's device when it fades (read without a host sync)."""
+        if self.fade_half_life is None:
             return self.weight
-        return self.weight * 0.5 ** (int(self.batches_since_reward) / self.fade_half_life)
+        batches = self.batches_since_reward
+        faded = th.exp2(-batches.clamp_min(0).double() / self.fade_half_life)
+        return self.weight * th.where(batches < 0, th.ones_like(faded), faded).float()
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """The novelty of each observation (:meth:`RNDNovelty.forward`)."""
@@ -207,11 +215,11 @@ class NoveltyPart(WorldModelPart):
 
     def shape_batch(self, replay_data: ReplayBufferSamples) -> ReplayBufferSamples:
         if self.fade_half_life is not None:
-            if int(self.batches_since_reward) >= 0:
-                self.batches_since_reward += 1
-            elif bool((replay_data.rewards > 0).any()):
-                self.batches_since_reward.fill_(0)
-        return add_intrinsic_reward(replay_data, self.rnd, self.current_weight)
+            # counting on once it started; 0 at the first minibatch with a positive reward; on the device, no host sync
+            batches = self.batches_since_reward
+            started = (replay_data.rewards > 0).any().to(batches.device)
+            self.batches_since_reward.copy_(th.where(batches >= 0, batches + 1, th.where(started, 0, -1)))
+        return add_intrinsic_reward(replay_data, self.rnd, self._weight())
 
     def fit_batches(self, batches: list[ReplayBufferSamples], context: FitContext) -> None:
         if self.fade_half_life is not None:
