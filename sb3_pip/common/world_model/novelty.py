@@ -207,7 +207,7 @@ class NoveltyPart(WorldModelPart):
             return self.weight
         batches = self.batches_since_reward
         faded = th.exp2(-batches.clamp_min(0).double() / self.fade_half_life)
-        return self.weight * th.where(batches < 0, th.ones_like(faded), faded).float()
+        return self.weight * th.where(batches < 0, th.ones_like(faded), faded)  # float64, as the weight it replaced
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """The novelty of each observation (:meth:`RNDNovelty.forward`)."""
