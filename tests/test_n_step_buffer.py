@@ -3,6 +3,8 @@ intrinsic reward needs."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import torch as th
@@ -67,14 +69,22 @@ def test_each_step_holds_its_next_observation_and_its_discount_up_to_the_episode
 
 
 @pytest.mark.parametrize("model_class", [PIP, CACLA])
-def test_n_step_models_use_it_and_a_load_builds_it_again(model_class, tmp_path):
-    model = quick_model(model_class, n_steps=3)
-    assert type(model.replay_buffer) is StepwiseNStepReplayBuffer
-    assert model.replay_buffer.n_steps == 3 and model.replay_buffer.gamma == model.gamma
-    model.learn(40)
-    model.save(tmp_path / "m")
-    loaded = model_class.load(tmp_path / "m", env=model.get_env())
+def test_n_step_models_use_it_and_a_load_builds_it_again_without_a_false_warning(model_class, tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # SB3's "n_steps is ignored" would be false here
+        model = quick_model(model_class, n_steps=3)
+        assert type(model.replay_buffer) is StepwiseNStepReplayBuffer
+        assert model.replay_buffer.n_steps == 3 and model.replay_buffer.gamma == model.gamma
+        model.learn(40)
+        model.save(tmp_path / "m")
+        loaded = model_class.load(tmp_path / "m", env=model.get_env())
     assert type(loaded.replay_buffer) is StepwiseNStepReplayBuffer and loaded.replay_buffer.n_steps == 3
+
+
+def test_a_users_buffer_without_n_steps_still_gets_sb3s_warning():
+    with pytest.warns(UserWarning, match="`n_steps=3` is ignored because a custom"):
+        model = quick_model(PIP, n_steps=3, replay_buffer_class=ReplayBuffer)
+    assert type(model.replay_buffer) is ReplayBuffer
 
 
 def test_one_step_models_and_a_users_buffer_are_left_alone():

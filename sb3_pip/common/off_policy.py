@@ -219,7 +219,12 @@ class ValueCriticAlgorithm(ModelFiles):
         ``predict``, and the statistics of a ``VecNormalize`` to invert (:mod:`~sb3_pip.common.coordinates`)."""
         check_normalizer_position(self.env, type(self).__name__)
         stepwise = self._stepwise_n_step_buffer()
-        super()._setup_model()
+        with warnings.catch_warnings():
+            if self.replay_buffer_kwargs.get("n_steps") == self.n_steps:
+                # SB3 warns that n_steps is ignored whenever a replay_buffer_class is set (as after every load() of an
+                # n-step model), though the buffer's own n_steps are these
+                warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom", category=UserWarning)
+            super()._setup_model()
         if stepwise:  # saved with the model, so that load() builds this kind again
             self.replay_buffer_class = StepwiseNStepReplayBuffer
         self.policy.dict_observation_space = self.dict_observation_space  # type: ignore[union-attr]
