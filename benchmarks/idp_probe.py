@@ -82,12 +82,12 @@ def main() -> None:
 
     from sb3_pip import PIP
 
+    if args.model == "true" and "dynamics_model" in args.pip_kwargs:
+        parser.error("--model true is the dynamics model: leave dynamics_model out of --pip-kwargs")
     env = make_vec_env(ENV_ID, seed=args.seed)
     dynamics = TrueModel() if args.model == "true" else "learned"
     termination_model = not args.no_termination_model
-    kwargs = dict(dict(dynamics_model=dynamics, termination_model=termination_model), **args.pip_kwargs)
-    if args.model == "true" and "dynamics_model" in args.pip_kwargs:
-        parser.error("--model true is the dynamics model: leave dynamics_model out of --pip-kwargs")
+    kwargs = {"dynamics_model": dynamics, "termination_model": termination_model, **args.pip_kwargs}
     model = PIP("MlpPolicy", env, seed=args.seed, **kwargs)
     start = time.perf_counter()
     while model.num_timesteps < args.steps:

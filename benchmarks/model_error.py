@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
-from sb3_pip.experiments.arguments import json_object
+from sb3_pip.experiments.arguments import json_object, positive
 
 
 def random_episodes(env_id: str, episodes: int, horizon: int, seed: int = 1000) -> list[list[tuple[np.ndarray, ...]]]:
@@ -90,21 +90,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--env", default="InvertedDoublePendulum-v5")
     parser.add_argument(
         "--steps",
-        type=int,
+        type=positive(int),
         default=1001,
         help="PIP's training steps before the test (default: its random phase and first fit)",
     )
-    parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--horizon", type=int, default=30)
-    parser.add_argument("--k", type=int, nargs="+", default=[1, 3, 5])
+    parser.add_argument("--episodes", type=positive(int), default=200)
+    parser.add_argument("--horizon", type=positive(int), default=30)
+    parser.add_argument("--k", type=positive(int), nargs="+", default=[1, 3, 5])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--pip-kwargs", type=json_object, default={}, metavar="JSON", help="PIP arguments (JSON object)")
     args = parser.parse_args(argv)
-    for name in ("steps", "episodes", "horizon"):
-        if getattr(args, name) < 1:
-            parser.error(f"--{name} must be >= 1")
-    if any(k < 1 for k in args.k):
-        parser.error("--k must be >= 1")
     import sparse_envs  # noqa: F401  (the project's environment ids)
 
     from sb3_pip import PIP

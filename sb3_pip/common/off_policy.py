@@ -218,40 +218,24 @@ class ValueCriticAlgorithm(ModelFiles):
         """SB3's set-up; the policy learns the ``Dict`` space observations are flattened from, to take them in
         ``predict``, and the statistics of a ``VecNormalize`` to invert (:mod:`~sb3_pip.common.coordinates`)."""
         check_normalizer_position(self.env, type(self).__name__)
-        stepwise = self._stepwise_n_step_buffer()
+        self._choose_stepwise_n_step_buffer()
         with warnings.catch_warnings():
             if self.replay_buffer_kwargs.get("n_steps") == self.n_steps:
-                # SB3 warns that n_steps is ignored whenever a replay_buffer_class is set (as after every load() of an
-                # n-step model), though the buffer's own n_steps are these
+                # SB3 warns that n_steps is ignored whenever a replay_buffer_class is set (as here, and after every
+                # load() of an n-step model), though the buffer's own n_steps are these
                 warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom", category=UserWarning)
             super()._setup_model()
-        if stepwise:  # saved with the model, so that load() builds this kind again
-            self.replay_buffer_class = StepwiseNStepReplayBuffer
         self.policy.dict_observation_space = self.dict_observation_space  # type: ignore[union-attr]
         self._sync_coordinates()
 
-    def _stepwise_n_step_buffer(self) -> bool:
-        """With ``n_steps > 1`` and SB3's choice of buffer, the replay buffer is a
+    def _choose_stepwise_n_step_buffer(self) -> None:
+        """With ``n_steps > 1`` and SB3's choice of buffer, SB3 builds a
         :class:`~sb3_pip.common.n_step_buffer.StepwiseNStepReplayBuffer` (SB3's n-step samples, plus each step's next
-        observation for the intrinsic reward), built here as SB3 would build its own; whether it was."""
-        if not (
-            self.n_steps > 1
-            and self.replay_buffer is None
-            and self.replay_buffer_class is None  # a load() builds the saved class itself
-            and isinstance(self.observation_space, spaces.Box)
-        ):
-            return False
-        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_steps": self.n_steps, "gamma": self.gamma}
-        self.replay_buffer = StepwiseNStepReplayBuffer(
-            self.buffer_size,
-            self.observation_space,
-            self.action_space,
-            device=self.device,
-            n_envs=self.n_envs,
-            optimize_memory_usage=self.optimize_memory_usage,
-            **self.replay_buffer_kwargs,
-        )
-        return True
+        observation for the intrinsic reward) with the n-step arguments SB3 gives its own; the class is saved with the
+        model, so that ``load()`` builds it again."""
+        if self.n_steps > 1 and self.replay_buffer_class is None and isinstance(self.observation_space, spaces.Box):
+            self.replay_buffer_class = StepwiseNStepReplayBuffer
+            self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_steps": self.n_steps, "gamma": self.gamma}
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's; the policy then inverts the new environment's ``VecNormalize`` (if any)."""
