@@ -68,17 +68,18 @@ def test_each_step_holds_its_next_observation_and_its_discount_up_to_the_episode
     th.testing.assert_close(samples.rewards[3, 0], rewards[0] + 0.9 * rewards[1])
 
 
-@pytest.mark.parametrize("model_class", [PIP, CACLA])
-def test_n_step_models_use_it_and_a_load_builds_it_again_without_a_false_warning(model_class, tmp_path):
+@pytest.mark.parametrize("model_class, kwargs", [(PIP, dict(intrinsic_reward=1.0)), (PIP, {}), (CACLA, {})])
+def test_n_step_models_use_it_where_the_intrinsic_reward_needs_it_and_a_load_builds_it_again(model_class, kwargs, tmp_path):
+    buffer_class = StepwiseNStepReplayBuffer if kwargs else NStepReplayBuffer  # elsewhere SB3's own
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)  # SB3's "n_steps is ignored" would be false here
-        model = quick_model(model_class, n_steps=3)
-        assert type(model.replay_buffer) is StepwiseNStepReplayBuffer
+        model = quick_model(model_class, n_steps=3, **kwargs)
+        assert type(model.replay_buffer) is buffer_class
         assert model.replay_buffer.n_steps == 3 and model.replay_buffer.gamma == model.gamma
         model.learn(40)
         model.save(tmp_path / "m")
         loaded = model_class.load(tmp_path / "m", env=model.get_env())
-    assert type(loaded.replay_buffer) is StepwiseNStepReplayBuffer and loaded.replay_buffer.n_steps == 3
+    assert type(loaded.replay_buffer) is buffer_class and loaded.replay_buffer.n_steps == 3
 
 
 def test_a_users_buffer_without_n_steps_still_gets_sb3s_warning():

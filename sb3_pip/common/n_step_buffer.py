@@ -33,8 +33,9 @@ class StepwiseNStepReplayBuffer(NStepReplayBuffer):
     """
     SB3's ``NStepReplayBuffer`` whose samples (:class:`StepwiseNStepSamples`) also hold each step's next observation
     and discount. The n-step return, the bootstrap discount, the last next observation and the done flag are SB3's,
-    drawn with the same random numbers, so a seeded run samples what SB3's buffer samples. PIP and CACLA use it for
-    ``n_steps > 1`` (with a ``Box`` observation space and no ``replay_buffer_class`` of the user's).
+    drawn with the same random numbers, so a seeded run samples what SB3's buffer samples. PIP uses it for
+    ``n_steps > 1`` with an intrinsic reward (with a ``Box`` observation space and no ``replay_buffer_class`` of the
+    user's).
     """
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> StepwiseNStepSamples:  # type: ignore[override]

@@ -228,12 +228,22 @@ class ValueCriticAlgorithm(ModelFiles):
         self.policy.dict_observation_space = self.dict_observation_space  # type: ignore[union-attr]
         self._sync_coordinates()
 
+    def _needs_each_steps_observation(self) -> bool:
+        """Whether the critic's n-step minibatches must hold each step's next observation (the intrinsic reward's
+        need; none in this base class)."""
+        return False
+
     def _choose_stepwise_n_step_buffer(self) -> None:
-        """With ``n_steps > 1`` and SB3's choice of buffer, SB3 builds a
+        """With ``n_steps > 1``, SB3's choice of buffer and :meth:`_needs_each_steps_observation`, SB3 builds a
         :class:`~sb3_pip.common.n_step_buffer.StepwiseNStepReplayBuffer` (SB3's n-step samples, plus each step's next
-        observation for the intrinsic reward) with the n-step arguments SB3 gives its own; the class is saved with the
-        model, so that ``load()`` builds it again."""
-        if self.n_steps > 1 and self.replay_buffer_class is None and isinstance(self.observation_space, spaces.Box):
+        observation) with the n-step arguments SB3 gives its own; the class is saved with the model, so that
+        ``load()`` builds it again. Elsewhere SB3's own buffer samples less per minibatch."""
+        if (
+            self.n_steps > 1
+            and self.replay_buffer_class is None
+            and isinstance(self.observation_space, spaces.Box)
+            and self._needs_each_steps_observation()
+        ):
             self.replay_buffer_class = StepwiseNStepReplayBuffer
             self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_steps": self.n_steps, "gamma": self.gamma}
 

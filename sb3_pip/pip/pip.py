@@ -243,6 +243,10 @@ class PIP(ValueCriticAlgorithm):
                 "hold n-step returns: set n_steps=1."
             )
 
+    def _needs_each_steps_observation(self) -> bool:
+        """The intrinsic reward adds the novelty after each of the n steps."""
+        return self.intrinsic_reward > 0
+
     def _make_dynamics(self, model_kwargs: dict[str, Any]) -> nn.Module:
         """The dynamics model (:func:`~sb3_pip.common.dynamics.make_dynamics`); a model file's kind and arguments
         become ``dynamics_model`` and ``dynamics_kwargs`` (its weights now travel in the policy)."""
